@@ -126,9 +126,7 @@ def _sat_overlap(a: FloatArray, b: FloatArray) -> NDArray[np.bool_]:
     return ~separated.any(axis=1)
 
 
-def box_clearance(
-    box: FloatArray, circles: FloatArray, rects: FloatArray
-) -> tuple[float, float]:
+def box_clearance(box: FloatArray, circles: FloatArray, rects: FloatArray) -> tuple[float, float]:
     """Clearance [m] of one oriented box (5,) to discs and boxes: (to circles, to rects).
 
     0 where they overlap; ``inf`` where the set is empty. For disjoint convex polygons the
@@ -163,8 +161,9 @@ def box_collides(box: FloatArray, circles: FloatArray, rects: FloatArray) -> boo
     return bool(len(rects) and _sat_overlap(box, rects).any())
 
 
-def points_in_free_space(points: FloatArray, circles: FloatArray, rects: FloatArray,
-                         margin: float = 0.0) -> NDArray[np.bool_]:
+def points_in_free_space(
+    points: FloatArray, circles: FloatArray, rects: FloatArray, margin: float = 0.0
+) -> NDArray[np.bool_]:
     """Mask ``(N,)`` of points whose distance to every obstacle exceeds ``margin`` [m]."""
     points = np.atleast_2d(points)
     ok = np.ones(len(points), dtype=bool)

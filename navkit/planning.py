@@ -161,8 +161,10 @@ class Planner(ABC):
     def __init__(self, config: Any = None, **options: Any) -> None:
         if config is not None and options:
             raise TypeError("pass either a config object or keyword options, not both")
-        self.config = config if config is not None else from_mapping(
-            self.Config, options, where=type(self).__name__
+        self.config = (
+            config
+            if config is not None
+            else from_mapping(self.Config, options, where=type(self).__name__)
         )
 
     def reset(self, ctx: PlannerContext) -> None:
@@ -251,8 +253,10 @@ class Follower(ABC):
     def __init__(self, config: Any = None, **options: Any) -> None:
         if config is not None and options:
             raise TypeError("pass either a config object or keyword options, not both")
-        self.config = config if config is not None else from_mapping(
-            self.Config, options, where=type(self).__name__
+        self.config = (
+            config
+            if config is not None
+            else from_mapping(self.Config, options, where=type(self).__name__)
         )
 
     def reset(self, robot: RobotConfig) -> None:
@@ -266,7 +270,8 @@ class Follower(ABC):
         """Hook: a new path was handed over (warm starts can be reset here)."""
 
     @abstractmethod
-    def command(self, state: RobotState, path: TrackedPath, goal_is_path_end: bool
-                ) -> FollowerCommand:
+    def command(
+        self, state: RobotState, path: TrackedPath, goal_is_path_end: bool
+    ) -> FollowerCommand:
         """Command for this control step. ``goal_is_path_end`` is True when the path ends at
         the episode goal (slow down and stop there); False for intermediate paths."""

@@ -57,8 +57,17 @@ class RobotConfig:
     """Control period [s]."""
 
     def __post_init__(self) -> None:
-        for name in ("length", "width", "wheelbase", "max_speed", "max_steer", "max_accel",
-                     "max_decel", "max_steer_rate", "dt"):
+        for name in (
+            "length",
+            "width",
+            "wheelbase",
+            "max_speed",
+            "max_steer",
+            "max_accel",
+            "max_decel",
+            "max_steer_rate",
+            "dt",
+        ):
             require(getattr(self, name) > 0, name, f"must be positive, got {getattr(self, name)}")
         require(self.rear_overhang >= 0, "rear_overhang", "must be >= 0")
         require(self.rear_overhang <= self.length, "rear_overhang", "must be <= length")
@@ -118,8 +127,9 @@ def footprint_box(config: RobotConfig, x: float, y: float, theta: float) -> Floa
     )
 
 
-def apply_limits(config: RobotConfig, state: RobotState, v_cmd: float, delta_cmd: float
-                 ) -> tuple[float, float]:
+def apply_limits(
+    config: RobotConfig, state: RobotState, v_cmd: float, delta_cmd: float
+) -> tuple[float, float]:
     """Speed and steering [m/s, rad] actually applied for a command, given the limits.
 
     The command is clipped to the ranges, then the change from the current actuator state is
@@ -137,16 +147,20 @@ def apply_limits(config: RobotConfig, state: RobotState, v_cmd: float, delta_cmd
     return v, state.delta + dd
 
 
-def integrate(x: float, y: float, theta: float, v: float, delta: float, wheelbase: float,
-              dt: float) -> tuple[float, float, float]:
+def integrate(
+    x: float, y: float, theta: float, v: float, delta: float, wheelbase: float, dt: float
+) -> tuple[float, float, float]:
     """Exact pose after ``dt`` [s] at constant speed ``v`` [m/s] and steering ``delta`` [rad]."""
     omega = v * math.tan(delta) / wheelbase
     if abs(omega) * dt < 1e-9:
         return (x + v * dt * math.cos(theta), y + v * dt * math.sin(theta), theta + omega * dt)
     th1 = theta + omega * dt
     r = v / omega
-    return (x + r * (math.sin(th1) - math.sin(theta)), y - r * (math.cos(th1) - math.cos(theta)),
-            th1)
+    return (
+        x + r * (math.sin(th1) - math.sin(theta)),
+        y - r * (math.cos(th1) - math.cos(theta)),
+        th1,
+    )
 
 
 class AckermannRobot:

@@ -1,0 +1,95 @@
+"""Pure-pursuit path follower for an Ackermann robot (Coulter 1992).
+
+Steering law: with the look-ahead point at distance ``l_d`` [m] from the rear axle and
+``alpha`` [rad] its bearing in the robot frame, the arc through it has curvature
+``kappa = 2 sin(alpha) / l_d`` and the front-wheel angle is ``delta = atan(L * kappa)``.
+
+Look-ahead grows with speed: ``l_d = clip(k_v * v + l_min, l_min, l_max)``. Speed: the
+target (the path's own speed or the robot's maximum) is reduced where the path ahead curves,
+``v <= sqrt(a_lat / kappa_max)`` (lateral-acceleration limit), and near the end of a path that
+ends at the goal, ``v <= sqrt(2 * b * remaining)`` (stop with deceleration ``b``).
+The host (:mod:`navkit.sim`) updates the robot's progress on the path; this class only reads it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from navkit.config import require
+from navkit.paths import TrackedPath
+from navkit.planning import Follower, FollowerCommand
+from navkit.robot import RobotState
+
+
+@dataclass(frozen=True)
+class PurePursuitConfig:
+    lookahead_min: float = 0.15
+    """Smallest look-ahead distance [m]."""
+    lookahead_max: float = 0.6
+    """Largest look-ahead distance [m]."""
+    lookahead_gain: float = 0.5
+    """Look-ahead growth with speed [s] (l_d = gain * v + min)."""
+    max_lateral_accel: float = 0.8
+    """Lateral acceleration limit for curve slowdown [m/s^2]."""
+    stop_decel: float = 0.8
+    """Deceleration used to stop at the goal [m/s^2]."""
+    min_speed: float = 0.05
+    """Creep speed [m/s] kept until the path end is reached (avoids stalling short of it)."""
+    end_tolerance: float = 0.02
+    """A path is done when less than this arc length [m] remains."""
+
+    def __post_init__(self) -> None:
+        require(
+            0 < self.lookahead_min <= self.lookahead_max,
+            "lookahead_min",
+            "must satisfy 0 < lookahead_min <= lookahead_max",
+        )
+        require(self.lookahead_gain >= 0, "lookahead_gain", "must be >= 0")
+        require(self.max_lateral_accel > 0, "max_lateral_accel", "must be positive")
+        require(self.stop_decel > 0, "stop_decel", "must be positive")
+
+
+class PurePursuit(Follower):
+    """Pure pursuit with speed-scaled look-ahead, curvature and goal slowdown."""
+
+    Config = PurePursuitConfig
+    config: PurePursuitConfig
+
+    def command(
+        self, state: RobotState, path: TrackedPath, goal_is_path_end: bool
+    ) -> FollowerCommand:
+        cfg = self.config
+        robot = self.robot
+        remaining = path.remaining
+        if remaining <= cfg.end_tolerance:
+            return FollowerCommand(0.0 if goal_is_path_end else state.v, state.delta, True)
+        v_target = robot.max_speed if path.plan.speed is None else path.plan.speed
+        v_target = min(v_target, robot.max_speed)
+        ld = min(
+            max(cfg.lookahead_gain * state.v + cfg.lookahead_min, cfg.lookahead_min),
+            cfg.lookahead_max,
+        )
+        # Look-ahead point: a distance ld ahead of the projection, but no closer to the robot
+        # than ld (standard circle intersection, approximated on the arc length).
+        target = path.point_at(path.progress + ld)
+        dx, dy = target[0] - state.x, target[1] - state.y
+        if path.progress + ld > path.length:
+            # Beyond the end: extend the final heading so the robot arrives aligned.
+            end = path.point_at(path.length)
+            extra = path.progress + ld - path.length
+            dx = end[0] + extra * math.cos(end[2]) - state.x
+            dy = end[1] + extra * math.sin(end[2]) - state.y
+        c, s = math.cos(state.theta), math.sin(state.theta)
+        lx, ly = c * dx + s * dy, -s * dx + c * dy
+        dist = math.hypot(lx, ly)
+        kappa = 0.0 if dist < 1e-9 else 2.0 * ly / (dist * dist)
+        delta = math.atan(robot.wheelbase * kappa)
+        k_ahead = max(path.curvature_ahead(path.progress, max(ld, 2 * state.v)), abs(kappa))
+        v = v_target
+        if k_ahead > 1e-6:
+            v = min(v, math.sqrt(cfg.max_lateral_accel / k_ahead))
+        if goal_is_path_end:
+            v = min(v, math.sqrt(2.0 * cfg.stop_decel * remaining))
+        v = max(v, min(cfg.min_speed, v_target))
+        return FollowerCommand(v, delta, False)

@@ -1,0 +1,481 @@
+"""Scenarios are data: arena, obstacles, robots' starts and goals, agents, limits, seed.
+
+A :class:`Scenario` is a frozen dataclass, loadable from YAML (:func:`load_scenario`) and
+validated on construction: an unknown key, a negative size, a start or goal inside an
+obstacle or outside the arena raises :class:`navkit.config.ConfigError` naming the field.
+Nothing is silently fixed.
+
+Families (:func:`make_scenario`), each a pure function of ``(family, seed)``:
+
+==============  =================================================================
+``empty``       10 m x 10 m, no obstacles; start-goal distance 4-6 m.
+``static4``     as the paper's static scenes: 4 random discs and boxes.
+``static16``    16 random obstacles.
+``static24``    24 random obstacles.
+``dyn4x4``      4 static obstacles and 4 pedestrians (ORCA and social force) crossing.
+``ped6``        6 pedestrians (ORCA and social force), no static obstacles.
+``agents8``     8 robots swapping across a circle (self-play), 4 static obstacles.
+``long_routes`` 20 m x 20 m, a 12-16 m route, 8 obstacles, 25-35 wandering pedestrians.
+==============  =================================================================
+
+Random obstacles: half are placed near the start-goal segment (within 1.2 m of it) so they
+matter, the rest uniformly; none within 0.6 m of the start or goal. Every generated scene is
+checked for a collision-free corridor between start and goal on a grid inflated by the
+robot's half-width plus 0.05 m; a seed without one is redrawn (deterministically).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from navkit.agents import AgentSpec
+from navkit.config import ConfigError, from_mapping, require, to_mapping
+from navkit.geometry import box_collides, point_circle_distance, point_rect_distance
+from navkit.robot import RobotConfig, footprint_box
+
+Pose = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """One planner-driven robot: start and goal poses (x, y, theta) [m, m, rad]."""
+
+    start: tuple[float, float, float]
+    goal: tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A complete, validated scene."""
+
+    robots: tuple[RobotSpec, ...]
+    """The planner-driven robots (one in most scenes; several for self-play)."""
+    arena: tuple[float, float] = (10.0, 10.0)
+    """Arena width and height [m]; the arena is [0, w] x [0, h]."""
+    walls: bool = True
+    """Whether the arena border is a wall (seen by the laser, collides)."""
+    circles: tuple[tuple[float, float, float], ...] = ()
+    """Static discs (cx, cy, r) [m]."""
+    rects: tuple[tuple[float, float, float, float, float], ...] = ()
+    """Static boxes (cx, cy, length, width, yaw) [m, m, m, m, rad]."""
+    agents: tuple[AgentSpec, ...] = ()
+    """Moving agents (pedestrians, non-controlled robots)."""
+    agents_see_robots: bool = True
+    """Whether reactive agents see (and avoid) the planner-driven robots."""
+    time_limit: float = 60.0
+    """Episode timeout [s]."""
+    goal_tolerance: float = 0.2
+    """Goal reached when the rear-axle centre is within this distance [m] of the goal."""
+    robot: RobotConfig = field(default_factory=RobotConfig)
+    """Robot geometry and limits (all robots of the scene share them)."""
+    name: str = "custom"
+    family: str = "custom"
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        w, h = self.arena
+        require(w > 0 and h > 0, "arena", f"width and height must be positive, got {self.arena}")
+        require(self.time_limit > 0, "time_limit", f"must be positive, got {self.time_limit}")
+        require(self.goal_tolerance > 0, "goal_tolerance", "must be positive")
+        require(len(self.robots) >= 1, "robots", "at least one robot is required")
+        for i, c in enumerate(self.circles):
+            require(c[2] > 0, f"circles[{i}]", f"radius must be positive, got {c[2]}")
+        for i, r in enumerate(self.rects):
+            require(
+                r[2] > 0 and r[3] > 0,
+                f"rects[{i}]",
+                f"length and width must be positive, got {r[2]}, {r[3]}",
+            )
+        circles = np.array(self.circles, dtype=float).reshape(-1, 3)
+        rects = np.array(self.rects, dtype=float).reshape(-1, 5)
+        for i, rs in enumerate(self.robots):
+            for what in ("start", "goal"):
+                pose = getattr(rs, what)
+                where = f"robots[{i}].{what}"
+                box = footprint_box(self.robot, *pose)
+                _check_box_in_arena(box, w, h, where, pose)
+                if box_collides(box, circles, rects):
+                    raise ConfigError(
+                        f"{where}: the robot at {tuple(pose)} overlaps "
+                        f"{_which_obstacle(box, circles, rects)}"
+                    )
+        for i, a in enumerate(self.agents):
+            where = f"agents[{i}].start"
+            p = np.array(a.start, dtype=float)
+            require(
+                a.radius <= p[0] <= w - a.radius and a.radius <= p[1] <= h - a.radius,
+                where,
+                f"{a.start} is outside the arena",
+            )
+            if len(circles) and (point_circle_distance(p[None], circles) < a.radius).any():
+                raise ConfigError(f"{where}: agent at {a.start} overlaps a static disc")
+            if len(rects) and (point_rect_distance(p[None], rects) < a.radius).any():
+                raise ConfigError(f"{where}: agent at {a.start} overlaps a static box")
+
+    @property
+    def circles_array(self) -> np.ndarray:
+        return np.array(self.circles, dtype=float).reshape(-1, 3)
+
+    @property
+    def rects_array(self) -> np.ndarray:
+        return np.array(self.rects, dtype=float).reshape(-1, 5)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain-data form (what :func:`save_scenario` writes)."""
+        return to_mapping(self)  # type: ignore[no-any-return]
+
+
+def _check_box_in_arena(box: np.ndarray, w: float, h: float, where: str, pose: Any) -> None:
+    from navkit.geometry import rect_corners
+
+    c = rect_corners(box[None])[0]
+    if c[:, 0].min() < 0 or c[:, 1].min() < 0 or c[:, 0].max() > w or c[:, 1].max() > h:
+        raise ConfigError(
+            f"{where}: the robot at {tuple(pose)} is not inside the arena [0, {w}] x [0, {h}]"
+        )
+
+
+def _which_obstacle(box: np.ndarray, circles: np.ndarray, rects: np.ndarray) -> str:
+    for j in range(len(circles)):
+        if box_collides(box, circles[j : j + 1], rects[:0]):
+            return f"obstacle circles[{j}] = {tuple(float(v) for v in circles[j])}"
+    for j in range(len(rects)):
+        if box_collides(box, circles[:0], rects[j : j + 1]):
+            return f"obstacle rects[{j}] = {tuple(float(v) for v in rects[j])}"
+    return "an obstacle"
+
+
+# ---------------------------------------------------------------------------------------
+# YAML
+# ---------------------------------------------------------------------------------------
+
+
+def scenario_from_dict(data: Any, where: str = "scenario") -> Scenario:
+    """Validate and build a :class:`Scenario` from plain data (e.g. parsed YAML)."""
+    return from_mapping(Scenario, data, where)
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Load a scenario YAML file; errors name the file and the field."""
+    import yaml
+
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as e:
+        raise ConfigError(f"{p}: cannot read scenario file ({e.strerror})") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ConfigError(f"{p}: not valid YAML ({str(e).splitlines()[0]})") from None
+    if data is None:
+        raise ConfigError(f"{p}: the file is empty")
+    return scenario_from_dict(data, where=str(p))
+
+
+def save_scenario(scenario: Scenario, path: str | Path) -> None:
+    """Write ``scenario`` as YAML that :func:`load_scenario` reads back identically."""
+    import yaml
+
+    Path(path).write_text(yaml.safe_dump(scenario.to_dict(), sort_keys=False))
+
+
+# ---------------------------------------------------------------------------------------
+# Families
+# ---------------------------------------------------------------------------------------
+
+FAMILIES: dict[str, str] = {
+    "empty": "10 m x 10 m, no obstacles, one robot, start-goal 4-6 m",
+    "static4": "4 random static obstacles (discs and boxes)",
+    "static16": "16 random static obstacles",
+    "static24": "24 random static obstacles",
+    "dyn4x4": "4 static obstacles + 4 crossing pedestrians (ORCA and social force)",
+    "ped6": "6 crossing pedestrians (ORCA and social force), no static obstacles",
+    "agents8": "8 robots swapping across a circle (self-play), 4 static obstacles",
+    "long_routes": "20 m x 20 m, 12-16 m route, 8 obstacles, 25-35 wandering pedestrians",
+}
+
+
+def _sample_start_goal(
+    rng: np.random.Generator, w: float, h: float, dmin: float, dmax: float, margin: float = 1.0
+) -> tuple[Pose, Pose]:
+    while True:
+        s = rng.uniform((margin, margin), (w - margin, h - margin))
+        g = rng.uniform((margin, margin), (w - margin, h - margin))
+        d = float(np.hypot(*(g - s)))
+        if dmin <= d <= dmax:
+            heading = math.atan2(g[1] - s[1], g[0] - s[0])
+            # Start roughly facing the goal (+-45 deg), goal heading along the route.
+            th0 = heading + rng.uniform(-math.pi / 4, math.pi / 4)
+            return (float(s[0]), float(s[1]), float(th0)), (
+                float(g[0]),
+                float(g[1]),
+                float(heading),
+            )
+
+
+def _random_obstacles(
+    rng: np.random.Generator,
+    n: int,
+    w: float,
+    h: float,
+    keep_clear: list[np.ndarray],
+    near: tuple[np.ndarray, np.ndarray] | None,
+) -> tuple[list[tuple[float, float, float]], list[tuple[float, float, float, float, float]]]:
+    """``n`` obstacles (about 60% discs r 0.15-0.4 m, 40% boxes 0.2-0.8 m), none within
+    0.6 m (plus its size) of a ``keep_clear`` point; half near the segment ``near``."""
+    circles: list[tuple[float, float, float]] = []
+    rects: list[tuple[float, float, float, float, float]] = []
+    pts = np.array(keep_clear).reshape(-1, 2)
+    for k in range(n):
+        for _ in range(200):
+            if near is not None and k % 2 == 0:
+                a, b = near
+                t = rng.uniform(0.15, 0.85)
+                nrm = np.array([-(b - a)[1], (b - a)[0]]) / max(np.hypot(*(b - a)), 1e-9)
+                c = a + t * (b - a) + nrm * rng.uniform(-1.2, 1.2)
+            else:
+                c = rng.uniform((0.3, 0.3), (w - 0.3, h - 0.3))
+            if rng.uniform() < 0.6:
+                r = rng.uniform(0.15, 0.4)
+                extent = r
+                cand: Any = ("c", (float(c[0]), float(c[1]), float(r)))
+            else:
+                ln, wd = rng.uniform(0.2, 0.8, size=2)
+                extent = 0.5 * math.hypot(ln, wd)
+                cand = (
+                    "r",
+                    (
+                        float(c[0]),
+                        float(c[1]),
+                        float(ln),
+                        float(wd),
+                        float(rng.uniform(-math.pi, math.pi)),
+                    ),
+                )
+            if not (extent < c[0] < w - extent and extent < c[1] < h - extent):
+                continue
+            if len(pts) and np.hypot(*(pts - c).T).min() < 0.6 + extent:
+                continue
+            (circles if cand[0] == "c" else rects).append(cand[1])
+            break
+    return circles, rects
+
+
+def corridor_exists(scenario: Scenario, start: Pose, goal: Pose, resolution: float = 0.05) -> bool:
+    """Whether start and goal lie in one free component of the grid of the arena with
+    obstacles inflated by the robot's half-width plus 0.05 m (a necessary condition for a
+    feasible route, cheap enough to check every generated scene)."""
+    from scipy import ndimage
+
+    w, h = scenario.arena
+    nx, ny = int(math.ceil(w / resolution)), int(math.ceil(h / resolution))
+    xs = (np.arange(nx) + 0.5) * resolution
+    ys = (np.arange(ny) + 0.5) * resolution
+    gx, gy = np.meshgrid(xs, ys, indexing="ij")
+    pts = np.stack((gx.ravel(), gy.ravel()), axis=1)
+    infl = 0.5 * scenario.robot.width + 0.05
+    free = np.ones(len(pts), dtype=bool)
+    c = scenario.circles_array
+    r = scenario.rects_array
+    for j in range(len(c)):
+        free &= np.hypot(pts[:, 0] - c[j, 0], pts[:, 1] - c[j, 1]) > c[j, 2] + infl
+    if len(r):
+        free &= (point_rect_distance(pts, r) > infl).all(axis=1)
+    if scenario.walls:
+        free &= (
+            (pts[:, 0] > infl)
+            & (pts[:, 1] > infl)
+            & (pts[:, 0] < w - infl)
+            & (pts[:, 1] < h - infl)
+        )
+    labels, _ = ndimage.label(free.reshape(nx, ny))
+
+    def lab(p: Pose) -> int:
+        i = min(max(int(p[0] / resolution), 0), nx - 1)
+        j = min(max(int(p[1] / resolution), 0), ny - 1)
+        return int(labels[i, j])
+
+    a, b = lab(start), lab(goal)
+    return a != 0 and a == b
+
+
+def _pedestrians(
+    rng: np.random.Generator,
+    n: int,
+    w: float,
+    h: float,
+    route: tuple[Pose, Pose],
+    circles: list[Any],
+    rects: list[Any],
+    models: tuple[str, ...],
+    avoid: list[np.ndarray],
+) -> list[AgentSpec]:
+    """``n`` pedestrians crossing the route: start on one side of it, goal mirrored on the
+    other side, walking back and forth (``pingpong``). Preferred speed 0.3-0.7 m/s, radius
+    0.15-0.25 m. Starts do not overlap each other, obstacles, or the robots' starts and goals
+    (0.6 m clearance)."""
+    s = np.array(route[0][:2])
+    g = np.array(route[1][:2])
+    d = g - s
+    length = float(np.hypot(*d))
+    u = d / length
+    nrm = np.array([-u[1], u[0]])
+    cs = np.array(circles, dtype=float).reshape(-1, 3)
+    rs = np.array(rects, dtype=float).reshape(-1, 5)
+    specs: list[AgentSpec] = []
+    placed: list[np.ndarray] = []
+    for k in range(n):
+        for _ in range(500):
+            radius = float(rng.uniform(0.15, 0.25))
+            along = s + u * length * rng.uniform(0.2, 0.8)
+            side = rng.choice((-1.0, 1.0))
+            off = rng.uniform(1.5, 3.0)
+            p0 = along + side * off * nrm + u * rng.uniform(-0.5, 0.5)
+            p1 = along - side * off * nrm + u * rng.uniform(-0.5, 0.5)
+            ok = True
+            for p in (p0, p1):
+                if not (
+                    radius + 0.1 < p[0] < w - radius - 0.1
+                    and radius + 0.1 < p[1] < h - radius - 0.1
+                ):
+                    ok = False
+                elif len(cs) and (point_circle_distance(p[None], cs) < radius + 0.1).any():
+                    ok = False
+                elif len(rs) and (point_rect_distance(p[None], rs) < radius + 0.1).any():
+                    ok = False
+            if not ok:
+                continue
+            if any(np.hypot(*(q - p0)) < 0.6 + radius for q in avoid):
+                continue
+            if any(np.hypot(*(q - p0)) < 2 * 0.25 + 0.1 for q in placed):
+                continue
+            placed.append(p0)
+            specs.append(
+                AgentSpec(
+                    start=(float(p0[0]), float(p0[1])),
+                    waypoints=((float(p1[0]), float(p1[1])), (float(p0[0]), float(p0[1]))),
+                    model=models[k % len(models)],
+                    speed=float(rng.uniform(0.3, 0.7)),
+                    radius=radius,
+                    on_arrival="loop",
+                )
+            )
+            break
+    return specs
+
+
+#: Behaviour models of the paper's pedestrians; families alternate between them.
+PEDESTRIAN_MODELS: tuple[str, ...] = ("orca", "social_force")
+
+
+def make_scenario(
+    family: str, seed: int, pedestrian_models: tuple[str, ...] | None = None
+) -> Scenario:
+    """The scenario of ``family`` for ``seed`` (a pure function of both).
+
+    ``pedestrian_models`` overrides the behaviour models of generated pedestrians (the
+    default alternates ORCA and social force, as the paper's scenes).
+    """
+    if family not in FAMILIES:
+        raise ConfigError(
+            f"scenario: unknown family {family!r}; known families are "
+            f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+        )
+    models = pedestrian_models or PEDESTRIAN_MODELS
+    for attempt in range(1000):
+        rng = np.random.default_rng([seed, attempt, sum(map(ord, family))])
+        sc = _generate(family, seed, rng, models)
+        if sc is None:
+            continue
+        if all(corridor_exists(sc, r.start, r.goal) for r in sc.robots):
+            return sc
+    raise ConfigError(f"scenario: could not generate {family} for seed {seed}")
+
+
+def _generate(
+    family: str, seed: int, rng: np.random.Generator, models: tuple[str, ...]
+) -> Scenario | None:
+    base: dict[str, Any] = {"name": f"{family}-{seed}", "family": family, "seed": seed}
+    w = h = 10.0
+    if family in ("empty", "static4", "static16", "static24", "dyn4x4", "ped6"):
+        start, goal = _sample_start_goal(rng, w, h, 4.0, 6.0)
+        n_obs = {"empty": 0, "static4": 4, "static16": 16, "static24": 24, "dyn4x4": 4, "ped6": 0}[
+            family
+        ]
+        keep = [np.array(start[:2]), np.array(goal[:2])]
+        circles, rects = _random_obstacles(
+            rng, n_obs, w, h, keep, (np.array(start[:2]), np.array(goal[:2]))
+        )
+        agents: list[AgentSpec] = []
+        n_ped = {"dyn4x4": 4, "ped6": 6}.get(family, 0)
+        if n_ped:
+            agents = _pedestrians(rng, n_ped, w, h, (start, goal), circles, rects, models, keep)
+            if len(agents) < n_ped:
+                return None
+        time_limit = 60.0
+        robots = (RobotSpec(start, goal),)
+    elif family == "agents8":
+        centre = np.array((w / 2, h / 2))
+        radius = rng.uniform(2.2, 2.8)
+        phase = rng.uniform(0, 2 * math.pi)
+        robots_l = []
+        for k in range(8):
+            a = phase + 2 * math.pi * k / 8 + rng.uniform(-0.1, 0.1)
+            p = centre + radius * np.array((math.cos(a), math.sin(a)))
+            q = centre - radius * np.array((math.cos(a), math.sin(a)))
+            th = math.atan2(q[1] - p[1], q[0] - p[0])
+            robots_l.append(
+                RobotSpec((float(p[0]), float(p[1]), th), (float(q[0]), float(q[1]), th))
+            )
+        robots = tuple(robots_l)
+        keep = [np.array(r.start[:2]) for r in robots] + [np.array(r.goal[:2]) for r in robots]
+        # Obstacles away from the robots' circle ends: inside the ring but off-centre.
+        circles, rects = _random_obstacles(rng, 4, w, h, keep, None)
+        agents = []
+        time_limit = 60.0
+    elif family == "long_routes":
+        w = h = 20.0
+        start, goal = _sample_start_goal(rng, w, h, 12.0, 16.0, margin=2.0)
+        keep = [np.array(start[:2]), np.array(goal[:2])]
+        circles, rects = _random_obstacles(
+            rng, 8, w, h, keep, (np.array(start[:2]), np.array(goal[:2]))
+        )
+        n_ped = int(rng.integers(25, 36))
+        agents = _pedestrians(rng, n_ped, w, h, (start, goal), circles, rects, models, keep)
+        if len(agents) < n_ped:
+            return None
+        agents = [replace(a, on_arrival="new_goal") for a in agents]
+        time_limit = 120.0
+        robots = (RobotSpec(start, goal),)
+    else:  # pragma: no cover - guarded by make_scenario
+        raise AssertionError(family)
+    try:
+        return Scenario(
+            robots=robots,
+            arena=(w, h),
+            circles=tuple(circles),
+            rects=tuple(rects),
+            agents=tuple(agents),
+            time_limit=time_limit,
+            **base,
+        )
+    except ConfigError:
+        return None
+
+
+def resolve_scenario(name_or_path: str, seed: int) -> Scenario:
+    """A family name (generated for ``seed``) or a path to a scenario YAML file."""
+    if name_or_path in FAMILIES:
+        return make_scenario(name_or_path, seed)
+    if name_or_path.endswith((".yaml", ".yml")) or Path(name_or_path).exists():
+        return load_scenario(name_or_path)
+    raise ConfigError(
+        f"scenario: unknown family {name_or_path!r}; known families are "
+        f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+    )

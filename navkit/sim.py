@@ -1,0 +1,555 @@
+"""Closed-loop simulation: planner -> follower -> robot -> world.
+
+:class:`Simulation` is the stepping core (also used by the gymnasium environments):
+``reset`` builds the world and robots of a scenario, ``observe(i)`` gives robot ``i``'s
+:class:`~navkit.planning.Observation`, ``step(commands)`` applies one control period to every
+active robot, moves the agents and checks collisions and arrivals.
+
+:func:`run_episode` drives every robot of a scenario with a planner (copies of it, one per
+robot, so stateful planners do not share state; no communication between robots) and a
+follower, until each robot reaches its goal, collides or times out. It returns one
+:class:`Episode` per robot.
+
+Collision rules: a robot collides when its footprint touches a static obstacle or wall
+(``collision_static``), a pedestrian disc (``collision_pedestrian``) or another robot's
+footprint (``collision_robot``; robots are approximated by their footprint boxes for the
+laser and by discs of their bounding radius for the reactive agents). By default the episode
+of a robot ends at its first collision; with ``stop_on_collision=False`` (the paper's long
+routes) collisions are counted as events (a new event when contact starts) and it goes on.
+Robots that have finished are removed from the world.
+"""
+
+from __future__ import annotations
+
+import copy
+import enum
+import math
+import traceback
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from navkit.agents import ExternalAgents
+from navkit.geometry import EMPTY_CIRCLES, FloatArray, rect_segments
+from navkit.paths import TrackedPath
+from navkit.planning import (
+    AgentObservation,
+    CommandPlan,
+    Follower,
+    Observation,
+    PathPlan,
+    Planner,
+    PlannerContext,
+    PlanStatus,
+)
+from navkit.robot import AckermannRobot, RobotState
+from navkit.scenarios import Scenario
+from navkit.sensing import CostmapRenderer, Laser, SensorConfig, relative_goal
+from navkit.world import World
+
+
+class Outcome(enum.Enum):
+    """How a robot's episode ended."""
+
+    SUCCESS = "success"
+    COLLISION_STATIC = "collision_static"
+    COLLISION_PEDESTRIAN = "collision_pedestrian"
+    COLLISION_ROBOT = "collision_robot"
+    TIMEOUT = "timeout"
+    INVALID_COMMAND = "invalid_command"
+    """The follower or planner produced a non-finite command."""
+    PLANNER_ERROR = "planner_error"
+    """The planner or follower raised an exception (recorded in ``Episode.error``)."""
+
+    @property
+    def is_collision(self) -> bool:
+        return self.value.startswith("collision")
+
+
+@dataclass
+class StepReport:
+    """What happened to each robot during one :meth:`Simulation.step`."""
+
+    collision: list[str | None]
+    """Per robot: None, or "static" / "pedestrian" / "robot"."""
+    reached: list[bool]
+    clearance: list[float]
+    """Per robot: distance [m] from its footprint to the nearest obstacle, agent or robot."""
+
+
+@dataclass
+class SceneLog:
+    """Trajectories of the moving agents, shared by the episodes of one run (for plots)."""
+
+    times: list[float] = field(default_factory=list)
+    agent_positions: list[FloatArray] = field(default_factory=list)
+    agent_radii: FloatArray = field(default_factory=lambda: np.zeros(0))
+    agent_kinds: tuple[str, ...] = ()
+    robot_poses: list[FloatArray] = field(default_factory=list)
+    """Per step, ``(R, 3)`` poses of all robots (NaN rows once finished)."""
+
+
+@dataclass
+class Episode:
+    """The record of one robot's run."""
+
+    scenario: str
+    family: str
+    seed: int
+    robot_index: int
+    planner: str
+    follower: str | None
+    outcome: Outcome
+    dt: float
+    states: FloatArray
+    """``(T+1, 5)``: x, y, theta, v, delta per control step [m, m, rad, m/s, rad]."""
+    commands: FloatArray
+    """``(T, 2)`` applied (v, delta) [m/s, rad] after actuator limits."""
+    clearance: FloatArray
+    """``(T,)`` footprint clearance [m] after each step."""
+    plans: list[tuple[float, FloatArray]] = field(default_factory=list)
+    """(time [s], poses (N, 3)) of every path handed to the follower."""
+    plan_latencies: list[float] = field(default_factory=list)
+    """Wall time [s] of each planning call."""
+    plan_statuses: dict[str, int] = field(default_factory=dict)
+    n_collisions: int = 0
+    error: str | None = None
+    goal: FloatArray = field(default_factory=lambda: np.zeros(3))
+    scene: SceneLog | None = None
+
+    @property
+    def success(self) -> bool:
+        return self.outcome is Outcome.SUCCESS
+
+    @property
+    def duration(self) -> float:
+        """Episode time [s]."""
+        return len(self.commands) * self.dt
+
+
+class Simulation:
+    """World + robots + sensors of one scenario, stepped one control period at a time."""
+
+    def __init__(
+        self, scenario: Scenario, sensor: SensorConfig | None = None, seed: int | None = None
+    ) -> None:
+        self.scenario = scenario
+        self.sensor = sensor or SensorConfig()
+        self.robot_config = scenario.robot
+        self.laser = Laser(self.sensor)
+        self.costmap_renderer = CostmapRenderer(self.sensor, self.robot_config)
+        self.reset(seed)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Rebuild the world and robots (agents' random choices seeded by ``seed``, default
+        the scenario's seed)."""
+        sc = self.scenario
+        self.seed = sc.seed if seed is None else seed
+        self.rng = np.random.default_rng(self.seed)
+        self.world = World.from_scenario(sc, self.rng)
+        self.robots = [AckermannRobot(self.robot_config, RobotState(*r.start)) for r in sc.robots]
+        self.goals = [np.array(r.goal, dtype=float) for r in sc.robots]
+        self.active = [True] * len(self.robots)
+        self.time = 0.0
+        self.steps = 0
+        w = self.world
+        self._static_segments = np.concatenate((w.rect_segments, w.wall_segments))
+        # Owner of each static segment: rectangle index, or -1 for walls (never culled).
+        self._seg_owner = np.concatenate(
+            (np.repeat(np.arange(len(w.rects)), 4), np.full(len(w.wall_segments), -1))
+        )
+        self._seg_centre = np.concatenate(
+            (np.repeat(w.rects[:, :2], 4, axis=0), np.zeros((len(w.wall_segments), 2)))
+        )
+        self._seg_radius = np.concatenate(
+            (np.repeat(w.rect_radius, 4), np.full(len(w.wall_segments), np.inf))
+        )
+        self._in_contact = [False] * len(self.robots)
+
+    # -- observations --------------------------------------------------------------------
+    def sensor_pose(self, i: int) -> tuple[float, float, float]:
+        """Laser pose (footprint centre, heading) of robot ``i``."""
+        s = self.robots[i].state
+        off = self.robot_config.center_offset
+        return s.x + off * math.cos(s.theta), s.y + off * math.sin(s.theta), s.theta
+
+    def _other_robot_boxes(self, i: int) -> FloatArray:
+        boxes = [r.footprint() for j, r in enumerate(self.robots) if j != i and self.active[j]]
+        return np.array(boxes).reshape(-1, 5)
+
+    def scan(self, i: int) -> FloatArray:
+        """Laser ranges [m] of robot ``i`` against obstacles, walls, agents and other robots."""
+        x, y, th = self.sensor_pose(i)
+        rmax = self.sensor.max_range
+        w = self.world
+        circles = w.circles
+        if len(circles):
+            d = np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]
+            circles = circles[d < rmax]
+        pos, _, rad, _ = w.agent_discs()
+        if len(pos):
+            circles = np.concatenate((circles, np.column_stack((pos, rad))))
+        segs = self._static_segments
+        if len(segs):
+            dc = np.hypot(self._seg_centre[:, 0] - x, self._seg_centre[:, 1] - y)
+            segs = segs[(dc - self._seg_radius < rmax) | (self._seg_owner < 0)]
+        if len(self.robots) > 1:
+            boxes = self._other_robot_boxes(i)
+            if len(boxes):
+                segs = np.concatenate((segs, rect_segments(boxes)))
+        return self.laser.scan(x, y, th, circles, segs)
+
+    def observe(
+        self, i: int, costmap: bool = False, oracle: bool = False, path: TrackedPath | None = None
+    ) -> Observation:
+        """Observation of robot ``i``; renders the costmap only if ``costmap``."""
+        st = self.robots[i].state
+        ranges = self.scan(i)
+        x, y, th = self.sensor_pose(i)
+        w = self.world
+        pos, vel, rad, kinds = w.agent_discs()
+        # Other robots are agents too (discs of their bounding radius, with velocity).
+        others = [j for j in range(len(self.robots)) if j != i and self.active[j]]
+        if others:
+            bx = np.array([self.robots[j].footprint()[:2] for j in others])
+            bv = np.array(
+                [
+                    [
+                        self.robots[j].state.v * math.cos(self.robots[j].state.theta),
+                        self.robots[j].state.v * math.sin(self.robots[j].state.theta),
+                    ]
+                    for j in others
+                ]
+            )
+            pos = np.concatenate((pos, bx))
+            vel = np.concatenate((vel, bv))
+            rad = np.concatenate((rad, np.full(len(others), self.robot_config.bounding_radius)))
+            kinds = kinds + ("robot",) * len(others)
+        circles, rects = w.circles, w.rects
+        if not oracle:
+            rng = self.sensor.sensor_range
+            if len(circles):
+                circles = circles[
+                    np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2] < rng
+                ]
+            if len(rects):
+                rects = rects[np.hypot(rects[:, 0] - x, rects[:, 1] - y) - w.rect_radius < rng]
+            if len(pos):
+                seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < rng
+                pos, vel, rad = pos[seen], vel[seen], rad[seen]
+                kinds = tuple(k for k, s in zip(kinds, seen, strict=True) if s)
+        goal = self.goals[i]
+        return Observation(
+            time=self.time,
+            state=st.copy(),
+            goal=goal,
+            relative_goal=relative_goal(st.x, st.y, st.theta, goal),
+            laser=ranges,
+            laser_angles=self.laser.angles,
+            costmap=self.costmap_renderer.render(ranges) if costmap else None,
+            circles=circles,
+            rects=rects,
+            agents=AgentObservation(pos, vel, rad, kinds),
+            bounds=w.bounds,
+            path=path,
+            robot_index=i,
+        )
+
+    # -- stepping ------------------------------------------------------------------------
+    def robots_as_agents(self) -> ExternalAgents:
+        """Active robots as discs (bounding radius) with velocities, for reactive agents."""
+        act = [j for j in range(len(self.robots)) if self.active[j]]
+        if not act or not self.scenario.agents_see_robots:
+            return ExternalAgents()
+        st = [self.robots[j].state for j in act]
+        pos = np.array([self.robots[j].footprint()[:2] for j in act])
+        vel = np.array([[s.v * math.cos(s.theta), s.v * math.sin(s.theta)] for s in st])
+        return ExternalAgents(pos, vel, np.full(len(act), self.robot_config.bounding_radius))
+
+    def step(self, commands: list[tuple[float, float] | None]) -> StepReport:
+        """Apply ``commands[i] = (v, delta)`` to each active robot (None for inactive
+        robots), move the agents one period, then check collisions and arrivals."""
+        dt = self.robot_config.dt
+        robots_ext = self.robots_as_agents()
+        for i, cmd in enumerate(commands):
+            if self.active[i] and cmd is not None:
+                self.robots[i].step(cmd[0], cmd[1])
+        self.world.step_agents(dt, robots_ext)
+        self.time += dt
+        self.steps += 1
+        n = len(self.robots)
+        collision: list[str | None] = [None] * n
+        reached = [False] * n
+        clearance = [math.inf] * n
+        pos, _, rad, kinds = self.world.agent_discs()
+        boxes = [r.footprint() for r in self.robots]
+        reach = 1.0  # clearance beyond 1 m is not needed exactly
+        for i in range(n):
+            if not self.active[i]:
+                continue
+            box = boxes[i]
+            c = self.world.static_clearance(box, reach)
+            kind: str | None = "static" if c <= 0.0 else None
+            if len(pos):
+                da = self.world.disc_clearance(box, pos, rad)
+                ca = float(da.min())
+                if ca <= 0.0 and kind is None:
+                    kind = "robot" if kinds[int(da.argmin())] == "robot" else "pedestrian"
+                c = min(c, ca)
+            if n > 1:
+                others = np.array([boxes[j] for j in range(n) if j != i and self.active[j]])
+                if len(others):
+                    from navkit.geometry import box_clearance
+
+                    cr = box_clearance(box, EMPTY_CIRCLES, others)[1]
+                    if cr <= 0.0 and kind is None:
+                        kind = "robot"
+                    c = min(c, cr)
+            collision[i] = kind
+            clearance[i] = c
+            st = self.robots[i].state
+            g = self.goals[i]
+            reached[i] = math.hypot(st.x - g[0], st.y - g[1]) <= self.scenario.goal_tolerance
+        return StepReport(collision, reached, clearance)
+
+
+def _brake(state: RobotState) -> tuple[float, float]:
+    return 0.0, state.delta
+
+
+def run_episode(
+    scenario: Scenario,
+    planner: Planner,
+    follower: Follower | None = None,
+    seed: int | None = None,
+    sensor: SensorConfig | None = None,
+    stop_on_collision: bool = True,
+    planner_id: str | None = None,
+    follower_id: str | None = None,
+    record_scene: bool = True,
+    max_steps: int | None = None,
+) -> list[Episode]:
+    """Run every robot of ``scenario`` to its end; one :class:`Episode` per robot.
+
+    Each robot gets its own deep copy of ``planner`` (and of ``follower``), reset with the
+    same ``seed`` (default: the scenario's) and its robot index. Path planners need a
+    ``follower``; when none is given, pure pursuit is used.
+    """
+    from navkit.followers.pure_pursuit import PurePursuit
+
+    seed = scenario.seed if seed is None else seed
+    sim = Simulation(scenario, sensor, seed)
+    n = len(sim.robots)
+    dt = scenario.robot.dt
+    if planner.kind == "path" and follower is None:
+        follower = PurePursuit()
+        follower_id = follower_id or "pure_pursuit"
+    planners = [planner] + [copy.deepcopy(planner) for _ in range(n - 1)]
+    followers: list[Follower | None] = [
+        None if follower is None else (follower if i == 0 else copy.deepcopy(follower))
+        for i in range(n)
+    ]
+    pid = planner_id or type(planner).__name__
+    fid = None if planner.kind == "command" else (follower_id or type(follower).__name__)
+    states: list[list[list[float]]] = [[] for _ in range(n)]
+    commands: list[list[tuple[float, float]]] = [[] for _ in range(n)]
+    clearances: list[list[float]] = [[] for _ in range(n)]
+    plans: list[list[tuple[float, FloatArray]]] = [[] for _ in range(n)]
+    latencies: list[list[float]] = [[] for _ in range(n)]
+    statuses: list[dict[str, int]] = [{} for _ in range(n)]
+    outcome: list[Outcome | None] = [None] * n
+    errors: list[str | None] = [None] * n
+    n_coll = [0] * n
+    tracked: list[TrackedPath | None] = [None] * n
+    last_plan_time = [-math.inf] * n
+    scene = SceneLog()
+    pos, _, rad, kinds = sim.world.agent_discs()
+    scene.agent_radii = rad.copy()
+    scene.agent_kinds = kinds
+
+    def log_scene() -> None:
+        if record_scene:
+            scene.times.append(sim.time)
+            scene.agent_positions.append(sim.world.agent_discs()[0].copy())
+            scene.robot_poses.append(
+                np.array(
+                    [
+                        r.state.pose if sim.active[j] else np.full(3, np.nan)
+                        for j, r in enumerate(sim.robots)
+                    ]
+                )
+            )
+
+    for i in range(n):
+        s = sim.robots[i].state
+        states[i].append([s.x, s.y, s.theta, s.v, s.delta])
+        try:
+            planners[i].reset(PlannerContext(scenario, scenario.robot, i, seed))
+            f = followers[i]
+            if f is not None:
+                f.reset(scenario.robot)
+        except Exception:
+            outcome[i] = Outcome.PLANNER_ERROR
+            errors[i] = traceback.format_exc(limit=5)
+            sim.active[i] = False
+    log_scene()
+    limit = int(round(scenario.time_limit / dt))
+    if max_steps is not None:
+        limit = min(limit, max_steps)
+    for _ in range(limit):
+        if not any(sim.active):
+            break
+        cmds: list[tuple[float, float] | None] = [None] * n
+        for i in range(n):
+            if not sim.active[i]:
+                continue
+            p = planners[i]
+            st = sim.robots[i].state
+            try:
+                cmd = _decide(
+                    sim,
+                    i,
+                    p,
+                    followers[i],
+                    tracked,
+                    last_plan_time,
+                    plans[i],
+                    latencies[i],
+                    statuses[i],
+                )
+            except Exception:
+                outcome[i] = Outcome.PLANNER_ERROR
+                errors[i] = traceback.format_exc(limit=5)
+                sim.active[i] = False
+                continue
+            if cmd is None:
+                cmd = _brake(st)
+            if not (math.isfinite(cmd[0]) and math.isfinite(cmd[1])):
+                outcome[i] = Outcome.INVALID_COMMAND
+                errors[i] = f"non-finite command {cmd}"
+                sim.active[i] = False
+                continue
+            cmds[i] = cmd
+        active_before = list(sim.active)
+        rep = sim.step(cmds)
+        for i in range(n):
+            if not active_before[i] or cmds[i] is None:
+                continue
+            s = sim.robots[i].state
+            states[i].append([s.x, s.y, s.theta, s.v, s.delta])
+            commands[i].append((s.v, s.delta))
+            clearances[i].append(rep.clearance[i])
+            kind = rep.collision[i]
+            if kind is not None:
+                if not sim._in_contact[i]:
+                    n_coll[i] += 1
+                sim._in_contact[i] = True
+                if stop_on_collision:
+                    outcome[i] = Outcome("collision_" + kind)
+                    sim.active[i] = False
+                    continue
+            else:
+                sim._in_contact[i] = False
+            if rep.reached[i]:
+                outcome[i] = Outcome.SUCCESS
+                sim.active[i] = False
+        log_scene()
+    episodes = []
+    for i in range(n):
+        planners[i].close()
+        episodes.append(
+            Episode(
+                scenario=scenario.name,
+                family=scenario.family,
+                seed=seed,
+                robot_index=i,
+                planner=pid,
+                follower=fid,
+                outcome=outcome[i] or Outcome.TIMEOUT,
+                dt=dt,
+                states=np.array(states[i], dtype=float).reshape(-1, 5),
+                commands=np.array(commands[i], dtype=float).reshape(-1, 2),
+                clearance=np.array(clearances[i], dtype=float),
+                plans=plans[i],
+                plan_latencies=latencies[i],
+                plan_statuses=statuses[i],
+                n_collisions=n_coll[i],
+                error=errors[i],
+                goal=sim.goals[i].copy(),
+                scene=scene if record_scene else None,
+            )
+        )
+    return episodes
+
+
+def _decide(
+    sim: Simulation,
+    i: int,
+    planner: Planner,
+    follower: Follower | None,
+    tracked: list[TrackedPath | None],
+    last_plan_time: list[float],
+    plans: list[tuple[float, FloatArray]],
+    latencies: list[float],
+    statuses: dict[str, int],
+) -> tuple[float, float] | None:
+    """One robot's command for this step (plans if due, then follows)."""
+    st = sim.robots[i].state
+    tp = tracked[i]
+    if tp is not None:
+        tp.update(st.x, st.y)
+    if planner.kind == "command":
+        obs = sim.observe(i, planner.needs_costmap, planner.oracle)
+        res = planner.plan(obs)
+        latencies.append(res.latency)
+        statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
+        if isinstance(res.plan, CommandPlan):
+            return res.plan.v, res.plan.delta
+        return None
+    assert follower is not None
+    due = tp is None or tp.remaining <= follower_end_tolerance(follower)
+    if planner.replan_period is not None:
+        due = due or sim.time - last_plan_time[i] >= planner.replan_period - 1e-9
+    obs: Observation | None = None
+    if not due:
+        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+        due = planner.wants_replan(obs)
+    if due:
+        if obs is None:
+            obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+        res = planner.plan(obs)
+        latencies.append(res.latency)
+        statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
+        last_plan_time[i] = sim.time
+        if isinstance(res.plan, PathPlan):
+            tp = TrackedPath(res.plan)
+            tp.update(st.x, st.y)
+            tracked[i] = tp
+            follower.new_path(tp)
+            plans.append((sim.time, tp.poses.copy()))
+        elif res.status is not PlanStatus.OK and tp is None:
+            return None
+    if tp is None:
+        return None
+    goal = sim.goals[i]
+    end = tp.xy[-1]
+    at_goal = math.hypot(end[0] - goal[0], end[1] - goal[1]) <= sim.scenario.goal_tolerance
+    fc = follower.command(st, tp, at_goal)
+    if fc.done and not at_goal:
+        # The path is used up: plan again right away rather than idle for a step.
+        tracked[i] = None
+        return (
+            _decide(sim, i, planner, follower, tracked, last_plan_time, plans, latencies, statuses)
+            if planner.kind == "path" and not _replanned_now(sim, last_plan_time[i])
+            else (fc.v, fc.delta)
+        )
+    return fc.v, fc.delta
+
+
+def follower_end_tolerance(follower: Follower) -> float:
+    """Arc length [m] below which a path counts as finished for ``follower``."""
+    return float(getattr(follower.config, "end_tolerance", 0.02))
+
+
+def _replanned_now(sim: Simulation, t: float) -> bool:
+    return abs(sim.time - t) < 1e-12

@@ -1,0 +1,159 @@
+"""The world: arena, static obstacles and moving agents, with collision and clearance queries.
+
+Static obstacles are discs ``(M, 3)`` and oriented boxes ``(K, 5)`` (see
+:mod:`navkit.geometry`). The arena is the axis-aligned box ``[0, width] x [0, height]``; with
+``walls`` on, its border is a solid wall that the laser sees and the robot can hit.
+Moving agents live in :class:`navkit.agents.AgentGroup` objects; the world concatenates
+their discs for sensing and collision checks.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_groups
+from navkit.geometry import (
+    EMPTY_SEGMENTS,
+    FloatArray,
+    box_clearance,
+    point_rect_distance,
+    rect_segments,
+)
+
+
+class World:
+    """Static geometry of a scenario plus its agent groups.
+
+    Precomputes what the sensors need every step (rectangle edges, bounding radii) once.
+    """
+
+    def __init__(
+        self,
+        width: float,
+        height: float,
+        circles: FloatArray,
+        rects: FloatArray,
+        walls: bool = True,
+        groups: list[AgentGroup] | None = None,
+    ) -> None:
+        self.width = float(width)
+        self.height = float(height)
+        self.bounds = (0.0, 0.0, self.width, self.height)
+        self.circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+        self.rects = np.asarray(rects, dtype=float).reshape(-1, 5)
+        self.walls = walls
+        self.groups = groups or []
+        # Sensing precomputation: rectangle edges with the owning rectangle's index.
+        self.rect_segments = rect_segments(self.rects) if len(self.rects) else EMPTY_SEGMENTS
+        self.rect_radius = 0.5 * np.hypot(self.rects[:, 2], self.rects[:, 3])
+        w, h = self.width, self.height
+        self.wall_segments = (
+            np.array([[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]], dtype=float)
+            if walls
+            else EMPTY_SEGMENTS
+        )
+
+    @classmethod
+    def from_scenario(cls, scenario: object, rng: np.random.Generator) -> World:
+        """Build the world of a :class:`navkit.scenarios.Scenario` (agents seeded by ``rng``)."""
+        from navkit.scenarios import Scenario
+
+        assert isinstance(scenario, Scenario)
+        groups = make_agent_groups(list(scenario.agents), rng) if scenario.agents else []
+        return cls(
+            scenario.arena[0],
+            scenario.arena[1],
+            np.array(scenario.circles, dtype=float).reshape(-1, 3),
+            np.array(scenario.rects, dtype=float).reshape(-1, 5),
+            scenario.walls,
+            groups,
+        )
+
+    # -- agents --------------------------------------------------------------------------
+    def agent_discs(self) -> tuple[FloatArray, FloatArray, FloatArray, tuple[str, ...]]:
+        """All agents' positions ``(N, 2)`` [m], velocities ``(N, 2)`` [m/s], radii ``(N,)``
+        [m] and kinds, concatenated over groups."""
+        if not self.groups:
+            return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), ()
+        if len(self.groups) == 1:
+            g = self.groups[0]
+            return g.positions, g.velocities, g.radii, tuple(g.kinds)
+        return (
+            np.concatenate([g.positions for g in self.groups]),
+            np.concatenate([g.velocities for g in self.groups]),
+            np.concatenate([g.radii for g in self.groups]),
+            tuple(k for g in self.groups for k in g.kinds),
+        )
+
+    def step_agents(self, dt: float, robots: ExternalAgents | None = None) -> None:
+        """Advance every agent group by ``dt`` [s]. Each group sees the static world, the
+        ``robots`` (if given) and the other groups' agents as external discs."""
+        if not self.groups:
+            return
+        robots = robots or ExternalAgents()
+        snapshot = [(g.positions.copy(), g.velocities.copy(), g.radii) for g in self.groups]
+        for gi, g in enumerate(self.groups):
+            others_p = [robots.positions] + [s[0] for j, s in enumerate(snapshot) if j != gi]
+            others_v = [robots.velocities] + [s[1] for j, s in enumerate(snapshot) if j != gi]
+            others_r = [robots.radii] + [s[2] for j, s in enumerate(snapshot) if j != gi]
+            ctx = AgentContext(
+                self.circles,
+                self.rects,
+                self.bounds,
+                ExternalAgents(
+                    np.concatenate(others_p), np.concatenate(others_v), np.concatenate(others_r)
+                ),
+            )
+            g.step(dt, ctx)
+
+    # -- queries -------------------------------------------------------------------------
+    def static_clearance(self, box: FloatArray, reach: float = math.inf) -> float:
+        """Distance [m] from an oriented box (5,) to the nearest static obstacle or wall
+        (0 when overlapping). Obstacles farther than ``reach`` [m] beyond the box's bounding
+        circle are skipped (their clearance would exceed ``reach``)."""
+        r_box = 0.5 * math.hypot(box[2], box[3])
+        cx, cy = box[0], box[1]
+        circles, rects = self.circles, self.rects
+        if math.isfinite(reach) and (len(circles) or len(rects)):
+            lim = r_box + reach
+            if len(circles):
+                dc = np.hypot(circles[:, 0] - cx, circles[:, 1] - cy) - circles[:, 2]
+                circles = circles[dc < lim]
+            if len(rects):
+                dr = np.hypot(rects[:, 0] - cx, rects[:, 1] - cy) - self.rect_radius
+                rects = rects[dr < lim]
+        d_c, d_r = box_clearance(box, circles, rects)
+        d = min(d_c, d_r)
+        if self.walls:
+            from navkit.geometry import rect_corners
+
+            c = rect_corners(box[None])[0]
+            d_w = min(
+                c[:, 0].min(),
+                c[:, 1].min(),
+                self.width - c[:, 0].max(),
+                self.height - c[:, 1].max(),
+            )
+            d = min(d, max(float(d_w), 0.0))
+        return d
+
+    def disc_clearance(
+        self, box: FloatArray, positions: FloatArray, radii: FloatArray
+    ) -> FloatArray:
+        """Distance [m] from an oriented box (5,) to each disc ``(N,)``; 0 when overlapping."""
+        if len(positions) == 0:
+            return np.zeros(0)
+        d = point_rect_distance(positions, box[None])[:, 0] - radii
+        return np.maximum(d, 0.0)
+
+    def inside_arena(self, points: FloatArray, margin: float = 0.0) -> np.ndarray:
+        """Mask of points inside the arena by at least ``margin`` [m]."""
+        p = np.atleast_2d(points)
+        return (
+            (p[:, 0] >= margin)
+            & (p[:, 1] >= margin)
+            & (p[:, 0] <= self.width - margin)
+            & (p[:, 1] <= self.height - margin)
+        )
