@@ -274,7 +274,7 @@ def corridor_exists(scenario: Scenario, start: Pose, goal: Pose, resolution: flo
     from scipy import ndimage
 
     w, h = scenario.arena
-    nx, ny = int(math.ceil(w / resolution)), int(math.ceil(h / resolution))
+    nx, ny = math.ceil(w / resolution), math.ceil(h / resolution)
     xs = (np.arange(nx) + 0.5) * resolution
     ys = (np.arange(ny) + 0.5) * resolution
     gx, gy = np.meshgrid(xs, ys, indexing="ij")

@@ -188,8 +188,8 @@ class CostmapRenderer:
     def cell_of(self, fwd: float, left: float) -> tuple[int, int]:
         """(row, col) of a point given in the sensor frame [m] (for tests and plots)."""
         return (
-            int(math.floor(self._row0 - fwd / self._res)),
-            int(math.floor(self._col0 - left / self._res)),
+            math.floor(self._row0 - fwd / self._res),
+            math.floor(self._col0 - left / self._res),
         )
 
 

@@ -205,7 +205,7 @@ class Simulation:
         """Observation of robot ``i``; renders the costmap only if ``costmap``."""
         st = self.robots[i].state
         ranges = self.scan(i)
-        x, y, th = self.sensor_pose(i)
+        x, y, _th = self.sensor_pose(i)
         w = self.world
         pos, vel, rad, kinds = w.agent_discs()
         # Other robots are agents too (discs of their bounding radius, with velocity).
@@ -363,7 +363,7 @@ def run_episode(
     tracked: list[TrackedPath | None] = [None] * n
     last_plan_time = [-math.inf] * n
     scene = SceneLog()
-    pos, _, rad, kinds = sim.world.agent_discs()
+    _pos, _, rad, kinds = sim.world.agent_discs()
     scene.agent_radii = rad.copy()
     scene.agent_kinds = kinds
 
@@ -393,7 +393,7 @@ def run_episode(
             errors[i] = traceback.format_exc(limit=5)
             sim.active[i] = False
     log_scene()
-    limit = int(round(scenario.time_limit / dt))
+    limit = round(scenario.time_limit / dt)
     if max_steps is not None:
         limit = min(limit, max_steps)
     for _ in range(limit):
