@@ -56,7 +56,7 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected {len(args)} values, got {len(value)}")
         return tuple(
             _coerce(v, a, f"{where}[{i}]")
-            for i, (v, a) in enumerate(zip(args, value, strict=False))
+            for i, (a, v) in enumerate(zip(args, value, strict=True))
         )
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
