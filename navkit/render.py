@@ -140,5 +140,5 @@ def animate_episodes(
 
     frames = range(0, n_frames, max(1, every))
     anim = FuncAnimation(fig, draw, frames=frames, blit=False)
-    anim.save(str(path), writer=PillowWriter(fps=max(1, int(math.ceil(fps / max(1, every))))))
+    anim.save(str(path), writer=PillowWriter(fps=max(1, math.ceil(fps / max(1, every)))))
     plt.close(fig)
