@@ -1,0 +1,137 @@
+"""Scenario validation, YAML round trip, and generated families."""
+
+import re
+import textwrap
+
+import numpy as np
+import pytest
+
+from navkit.config import ConfigError
+from navkit.scenarios import (
+    FAMILIES,
+    load_scenario,
+    make_scenario,
+    save_scenario,
+    scenario_from_dict,
+)
+from navkit.sim import Simulation
+
+GOOD = {
+    "arena": [8, 6],
+    "circles": [[4, 3, 0.5]],
+    "rects": [[2, 1, 0.5, 0.4, 0.3]],
+    "robots": [{"start": [1, 3, 0], "goal": [7, 3, 0]}],
+    "time_limit": 30,
+}
+
+
+def test_valid_dict_builds():
+    sc = scenario_from_dict(GOOD)
+    assert sc.arena == (8.0, 6.0) and sc.circles == ((4.0, 3.0, 0.5),)
+
+
+@pytest.mark.parametrize(
+    ("patch", "field"),
+    [
+        ({"arena": [-1, 5]}, "arena"),
+        ({"colour": "red"}, "unknown key"),
+        ({"circles": [[4, 3, -0.5]]}, "circles[0]"),
+        ({"rects": [[2, 1, 0.0, 0.4, 0.3]]}, "rects[0]"),
+        ({"robots": [{"start": [4, 3, 0], "goal": [7, 3, 0]}]}, "robots[0].start"),
+        ({"robots": [{"start": [1, 3, 0], "goal": [4.2, 3, 0]}]}, "robots[0].goal"),
+        ({"robots": [{"start": [1, 3, 0], "goal": [9, 3, 0]}]}, "not inside the arena"),
+        ({"robots": [{"start": [1, 3, 0], "gaol": [7, 3, 0]}]}, "unknown key"),
+        ({"robots": []}, "robots"),
+        ({"time_limit": 0}, "time_limit"),
+        ({"robot": {"max_speed": -1}}, "robot.max_speed"),
+        ({"agents": [{"start": [4, 3]}]}, "agents[0].start"),
+    ],
+)
+def test_invalid_scenarios_name_the_field(patch, field):
+    data = {**GOOD, **patch}
+    with pytest.raises(ConfigError, match=re.escape(field)):
+        scenario_from_dict(data)
+
+
+def test_yaml_round_trip(tmp_path):
+    sc = make_scenario("dyn4x4", 5)
+    p = tmp_path / "s.yaml"
+    save_scenario(sc, p)
+    assert load_scenario(p) == sc
+
+
+def test_hand_written_yaml(tmp_path):
+    p = tmp_path / "mine.yaml"
+    p.write_text(
+        textwrap.dedent("""
+        arena: [6, 4]
+        circles:
+          - [3, 2, 0.4]
+        robots:
+          - start: [0.8, 2, 0]
+            goal: [5, 2, 0]
+        agents:
+          - start: [3, 0.5]
+            waypoints: [[3, 3.5]]
+            model: waypoint
+            speed: 0.5
+    """)
+    )
+    sc = load_scenario(p)
+    assert len(sc.agents) == 1 and sc.agents[0].speed == 0.5
+
+
+def test_bad_yaml_is_one_clear_error(tmp_path):
+    p = tmp_path / "bad.yaml"
+    p.write_text("arena: [1, 2\nrobots: {")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_scenario(p)
+    with pytest.raises(ConfigError, match="cannot read"):
+        load_scenario(tmp_path / "missing.yaml")
+
+
+@pytest.mark.parametrize("family", sorted(FAMILIES))
+def test_families_are_deterministic_and_valid(family):
+    a = make_scenario(family, 7)
+    b = make_scenario(family, 7)
+    assert a == b
+    assert make_scenario(family, 8) != a
+    for r in a.robots:
+        d = np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])
+        lo, hi = (12.0, 16.0) if family == "long_routes" else (4.0, 6.0)
+        assert lo - 1e-9 <= d <= hi + 1e-9
+
+
+@pytest.mark.parametrize(("family", "n_obs"), [("static4", 4), ("static16", 16), ("static24", 24)])
+def test_static_family_counts(family, n_obs):
+    for seed in range(5):
+        sc = make_scenario(family, seed)
+        assert len(sc.circles) + len(sc.rects) == n_obs
+        assert not sc.agents
+
+
+def test_dynamic_families_have_agents_that_do_not_overlap():
+    for family, n in (("dyn4x4", 4), ("ped6", 6)):
+        sc = make_scenario(family, 1)
+        assert len(sc.agents) == n
+        p = np.array([a.start for a in sc.agents])
+        r = np.array([a.radius for a in sc.agents])
+        d = np.hypot(*(p[:, None] - p[None]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        assert (d > r[:, None] + r[None]).all()
+    assert len(make_scenario("agents8", 0).robots) == 8
+    lr = make_scenario("long_routes", 0)
+    assert 25 <= len(lr.agents) <= 35
+
+
+def test_unknown_family():
+    with pytest.raises(ConfigError, match="known families"):
+        make_scenario("static17", 0)
+
+
+def test_generated_starts_are_collision_free():
+    for seed in range(10):
+        sc = make_scenario("static24", seed)
+        sim = Simulation(sc)
+        rep = sim.step([(0.0, 0.0)])
+        assert rep.collision[0] is None
