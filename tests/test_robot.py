@@ -73,8 +73,8 @@ def test_min_turning_radius():
 def test_config_rejects_unknown_and_bad_values():
     with pytest.raises(ConfigError, match="unknown key"):
         from_mapping(RobotConfig, {"max_sped": 1.0}, "robot")
-    with pytest.raises(ConfigError, match="robot.wheelbase"):
+    with pytest.raises(ConfigError, match=r"robot\.wheelbase"):
         from_mapping(RobotConfig, {"wheelbase": -0.1}, "robot")
-    with pytest.raises(ConfigError, match="robot.max_speed"):
+    with pytest.raises(ConfigError, match=r"robot\.max_speed"):
         from_mapping(RobotConfig, {"max_speed": "fast"}, "robot")
     assert from_mapping(RobotConfig, {"max_speed": 0.2}, "robot").max_speed == 0.2
