@@ -81,41 +81,92 @@ def ray_circle_ranges(
     ox: float, oy: float, dirs: FloatArray, circles: FloatArray, max_range: float
 ) -> FloatArray:
     """Range [m] along each unit direction ``dirs (B, 2)`` from ``(ox, oy)`` to the nearest
-    disc of ``circles (M, 3)``; ``max_range`` where nothing is hit, 0 if inside a disc."""
+    disc of ``circles (M, 3)``; ``max_range`` where nothing is hit, 0 if inside a disc.
+
+    Arrays are laid out ``(M, B)`` so the final reduction runs over the leading axis, which
+    numpy does several times faster than over a short trailing axis.
+    """
     if len(circles) == 0:
         return np.full(len(dirs), max_range)
-    cx = circles[:, 0] - ox
-    cy = circles[:, 1] - oy
-    proj = dirs[:, 0:1] * cx + dirs[:, 1:2] * cy  # (B, M)
-    c2 = cx * cx + cy * cy - circles[:, 2] ** 2  # (M,) <0 if origin inside
+    cx = (circles[:, 0] - ox)[:, None]
+    cy = (circles[:, 1] - oy)[:, None]
+    proj = cx * dirs[:, 0] + cy * dirs[:, 1]  # (M, B)
+    c2 = cx * cx + cy * cy - (circles[:, 2] ** 2)[:, None]  # (M, 1) < 0 if origin inside
     disc = proj * proj - c2
-    hit = (disc >= 0.0) & ((proj > 0.0) | (c2 < 0.0))
-    t = proj - np.sqrt(np.where(hit, disc, 0.0))
-    t = np.where(hit, np.maximum(t, 0.0), max_range)
-    return np.minimum(t.min(axis=1), max_range)
+    t = proj - np.sqrt(np.maximum(disc, 0.0))
+    miss = (disc < 0.0) | (t < 0.0)
+    t[miss] = max_range
+    t[np.broadcast_to(c2 < 0.0, t.shape)] = 0.0
+    return np.minimum(t.min(axis=0), max_range)
 
 
 def ray_segment_ranges(
     ox: float, oy: float, dirs: FloatArray, segments: FloatArray, max_range: float
 ) -> FloatArray:
     """Range [m] along each unit direction ``dirs (B, 2)`` to the nearest of ``segments
-    (S, 4)``; ``max_range`` where nothing is hit."""
+    (S, 4)``; ``max_range`` where nothing is hit. Layout ``(S, B)`` as above."""
     if len(segments) == 0:
         return np.full(len(dirs), max_range)
-    px = segments[:, 0] - ox
-    py = segments[:, 1] - oy
-    ex = segments[:, 2] - segments[:, 0]
-    ey = segments[:, 3] - segments[:, 1]
-    ux = dirs[:, 0:1]
-    uy = dirs[:, 1:2]
-    den = ux * ey - uy * ex  # (B, S)
+    px = (segments[:, 0] - ox)[:, None]
+    py = (segments[:, 1] - oy)[:, None]
+    ex = (segments[:, 2] - segments[:, 0])[:, None]
+    ey = (segments[:, 3] - segments[:, 1])[:, None]
+    ux = dirs[:, 0]
+    uy = dirs[:, 1]
+    den = ux * ey - uy * ex  # (S, B)
     with np.errstate(divide="ignore", invalid="ignore"):
         inv = 1.0 / den
         t = (px * ey - py * ex) * inv
         s = (px * uy - py * ux) * inv
-    ok = (np.abs(den) > 1e-12) & (t >= 0.0) & (s >= 0.0) & (s <= 1.0)
-    t = np.where(ok, t, max_range)
-    return np.minimum(t.min(axis=1), max_range)
+    bad = ~((t >= 0.0) & (s >= 0.0) & (s <= 1.0))  # NaN/inf from den == 0 fail too
+    t[bad] = max_range
+    return np.minimum(t.min(axis=0), max_range)
+
+
+def ray_box_ranges(
+    ox: float, oy: float, dirs: FloatArray, rects: FloatArray, max_range: float
+) -> FloatArray:
+    """Range [m] along each unit direction ``dirs (B, 2)`` to the nearest oriented box of
+    ``rects (K, 5)`` (slab method in each box's frame; 0 if the origin is inside a box).
+    About 2.5 times fewer array elements than testing the boxes' four edges as segments."""
+    if len(rects) == 0:
+        return np.full(len(dirs), max_range)
+    c = np.cos(rects[:, 4])[:, None]
+    s = np.sin(rects[:, 4])[:, None]
+    dx = ox - rects[:, 0:1]
+    dy = oy - rects[:, 1:2]
+    px = c * dx + s * dy  # origin in each box frame, (K, 1)
+    py = -s * dx + c * dy
+    ux = c * dirs[:, 0] + s * dirs[:, 1]  # (K, B)
+    uy = -s * dirs[:, 0] + c * dirs[:, 1]
+    hx = 0.5 * rects[:, 2:3]
+    hy = 0.5 * rects[:, 3:4]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ix = 1.0 / ux
+        iy = 1.0 / uy
+        ax = (-hx - px) * ix
+        bx = (hx - px) * ix
+        ay = (-hy - py) * iy
+        by = (hy - py) * iy
+    t_near = np.maximum(np.minimum(ax, bx), np.minimum(ay, by))
+    t_far = np.minimum(np.maximum(ax, bx), np.maximum(ay, by))
+    hit = t_far >= np.maximum(t_near, 0.0)  # NaN (ray parallel on a face) -> no hit
+    t = np.maximum(t_near, 0.0)
+    t[~hit] = max_range
+    return np.minimum(t.min(axis=0), max_range)
+
+
+def ray_arena_ranges(
+    ox: float, oy: float, dirs: FloatArray, width: float, height: float, max_range: float
+) -> FloatArray:
+    """Range [m] along each unit direction to the inside of the arena walls
+    ``[0, width] x [0, height]`` from a point inside it (closed form, no segments)."""
+    ux = dirs[:, 0]
+    uy = dirs[:, 1]
+    with np.errstate(divide="ignore"):
+        tx = np.where(ux > 0, (width - ox) / ux, np.where(ux < 0, -ox / ux, np.inf))
+        ty = np.where(uy > 0, (height - oy) / uy, np.where(uy < 0, -oy / uy, np.inf))
+    return np.minimum(np.minimum(tx, ty), max_range).clip(0.0)
 
 
 class Laser:
@@ -134,17 +185,25 @@ class Laser:
         theta: float,
         circles: FloatArray,
         segments: FloatArray,
+        rects: FloatArray | None = None,
+        arena: tuple[float, float] | None = None,
     ) -> FloatArray:
-        """Ranges [m] from the sensor pose ``(x, y, theta)`` against discs and segments
-        (already culled to the neighbourhood by the caller or not: both are correct)."""
+        """Ranges [m] from the sensor pose ``(x, y, theta)`` against discs, segments,
+        oriented boxes and (if ``arena`` = (width, height) is given) the arena's walls.
+        Callers may cull far-away obstacles first; the result is the same."""
         c, s = math.cos(theta), math.sin(theta)
         dirs = np.empty((len(self.angles), 2))
         dirs[:, 0] = c * self._cos - s * self._sin
         dirs[:, 1] = s * self._cos + c * self._sin
         r = self.config.max_range
-        a = ray_circle_ranges(x, y, dirs, circles, r)
-        b = ray_segment_ranges(x, y, dirs, segments, r)
-        return np.minimum(a, b)
+        out = ray_circle_ranges(x, y, dirs, circles, r)
+        if len(segments):
+            out = np.minimum(out, ray_segment_ranges(x, y, dirs, segments, r))
+        if rects is not None and len(rects):
+            out = np.minimum(out, ray_box_ranges(x, y, dirs, rects, r))
+        if arena is not None:
+            out = np.minimum(out, ray_arena_ranges(x, y, dirs, arena[0], arena[1], r))
+        return out
 
 
 class CostmapRenderer:

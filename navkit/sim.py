@@ -29,8 +29,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from navkit._kernels import box_clearance, disc_clearances, laser_scan
 from navkit.agents import ExternalAgents
-from navkit.geometry import EMPTY_CIRCLES, FloatArray, rect_segments
+from navkit.geometry import EMPTY_CIRCLES, FloatArray
 from navkit.paths import TrackedPath
 from navkit.planning import (
     AgentObservation,
@@ -152,18 +153,6 @@ class Simulation:
         self.active = [True] * len(self.robots)
         self.time = 0.0
         self.steps = 0
-        w = self.world
-        self._static_segments = np.concatenate((w.rect_segments, w.wall_segments))
-        # Owner of each static segment: rectangle index, or -1 for walls (never culled).
-        self._seg_owner = np.concatenate(
-            (np.repeat(np.arange(len(w.rects)), 4), np.full(len(w.wall_segments), -1))
-        )
-        self._seg_centre = np.concatenate(
-            (np.repeat(w.rects[:, :2], 4, axis=0), np.zeros((len(w.wall_segments), 2)))
-        )
-        self._seg_radius = np.concatenate(
-            (np.repeat(w.rect_radius, 4), np.full(len(w.wall_segments), np.inf))
-        )
         self._in_contact = [False] * len(self.robots)
 
     # -- observations --------------------------------------------------------------------
@@ -180,24 +169,28 @@ class Simulation:
     def scan(self, i: int) -> FloatArray:
         """Laser ranges [m] of robot ``i`` against obstacles, walls, agents and other robots."""
         x, y, th = self.sensor_pose(i)
-        rmax = self.sensor.max_range
         w = self.world
         circles = w.circles
-        if len(circles):
-            d = np.hypot(circles[:, 0] - x, circles[:, 1] - y) - circles[:, 2]
-            circles = circles[d < rmax]
         pos, _, rad, _ = w.agent_discs()
         if len(pos):
             circles = np.concatenate((circles, np.column_stack((pos, rad))))
-        segs = self._static_segments
-        if len(segs):
-            dc = np.hypot(self._seg_centre[:, 0] - x, self._seg_centre[:, 1] - y)
-            segs = segs[(dc - self._seg_radius < rmax) | (self._seg_owner < 0)]
+        rects = w.rects
         if len(self.robots) > 1:
             boxes = self._other_robot_boxes(i)
             if len(boxes):
-                segs = np.concatenate((segs, rect_segments(boxes)))
-        return self.laser.scan(x, y, th, circles, segs)
+                rects = np.concatenate((rects, boxes))
+        return laser_scan(
+            x,
+            y,
+            th,
+            self.laser.angles,
+            circles,
+            rects,
+            w.width,
+            w.height,
+            w.walls,
+            self.sensor.max_range,
+        )
 
     def observe(
         self, i: int, costmap: bool = False, oracle: bool = False, path: TrackedPath | None = None
@@ -283,25 +276,24 @@ class Simulation:
         clearance = [math.inf] * n
         pos, _, rad, kinds = self.world.agent_discs()
         boxes = [r.footprint() for r in self.robots]
-        reach = 1.0  # clearance beyond 1 m is not needed exactly
+        w = self.world
         for i in range(n):
             if not self.active[i]:
                 continue
             box = boxes[i]
-            c = self.world.static_clearance(box, reach)
+            c = box_clearance(box, w.circles, w.rects, w.width, w.height, w.walls)
             kind: str | None = "static" if c <= 0.0 else None
             if len(pos):
-                da = self.world.disc_clearance(box, pos, rad)
-                ca = float(da.min())
+                da = disc_clearances(box, pos, rad)
+                j = int(da.argmin())
+                ca = float(da[j])
                 if ca <= 0.0 and kind is None:
-                    kind = "robot" if kinds[int(da.argmin())] == "robot" else "pedestrian"
+                    kind = "robot" if kinds[j] == "robot" else "pedestrian"
                 c = min(c, ca)
             if n > 1:
                 others = np.array([boxes[j] for j in range(n) if j != i and self.active[j]])
                 if len(others):
-                    from navkit.geometry import box_clearance
-
-                    cr = box_clearance(box, EMPTY_CIRCLES, others)[1]
+                    cr = box_clearance(box, EMPTY_CIRCLES, others.reshape(-1, 5), 0.0, 0.0, False)
                     if cr <= 0.0 and kind is None:
                         kind = "robot"
                     c = min(c, cr)

@@ -9,18 +9,11 @@ their discs for sensing and collision checks.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from navkit import _kernels as _k
 from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_groups
-from navkit.geometry import (
-    EMPTY_SEGMENTS,
-    FloatArray,
-    box_clearance,
-    point_rect_distance,
-    rect_segments,
-)
+from navkit.geometry import EMPTY_SEGMENTS, FloatArray, rect_segments
 
 
 class World:
@@ -109,44 +102,20 @@ class World:
             g.step(dt, ctx)
 
     # -- queries -------------------------------------------------------------------------
-    def static_clearance(self, box: FloatArray, reach: float = math.inf) -> float:
+    def static_clearance(self, box: FloatArray) -> float:
         """Distance [m] from an oriented box (5,) to the nearest static obstacle or wall
-        (0 when overlapping). Obstacles farther than ``reach`` [m] beyond the box's bounding
-        circle are skipped (their clearance would exceed ``reach``)."""
-        r_box = 0.5 * math.hypot(box[2], box[3])
-        cx, cy = box[0], box[1]
-        circles, rects = self.circles, self.rects
-        if math.isfinite(reach) and (len(circles) or len(rects)):
-            lim = r_box + reach
-            if len(circles):
-                dc = np.hypot(circles[:, 0] - cx, circles[:, 1] - cy) - circles[:, 2]
-                circles = circles[dc < lim]
-            if len(rects):
-                dr = np.hypot(rects[:, 0] - cx, rects[:, 1] - cy) - self.rect_radius
-                rects = rects[dr < lim]
-        d_c, d_r = box_clearance(box, circles, rects)
-        d = min(d_c, d_r)
-        if self.walls:
-            from navkit.geometry import rect_corners
-
-            c = rect_corners(box[None])[0]
-            d_w = min(
-                c[:, 0].min(),
-                c[:, 1].min(),
-                self.width - c[:, 0].max(),
-                self.height - c[:, 1].max(),
-            )
-            d = min(d, max(float(d_w), 0.0))
-        return d
+        (0 when overlapping)."""
+        return float(
+            _k.box_clearance(box, self.circles, self.rects, self.width, self.height, self.walls)
+        )
 
     def disc_clearance(
         self, box: FloatArray, positions: FloatArray, radii: FloatArray
     ) -> FloatArray:
         """Distance [m] from an oriented box (5,) to each disc ``(N,)``; 0 when overlapping."""
-        if len(positions) == 0:
-            return np.zeros(0)
-        d = point_rect_distance(positions, box[None])[:, 0] - radii
-        return np.maximum(d, 0.0)
+        return _k.disc_clearances(
+            box, np.asarray(positions, float).reshape(-1, 2), np.asarray(radii, float)
+        )
 
     def inside_arena(self, points: FloatArray, margin: float = 0.0) -> np.ndarray:
         """Mask of points inside the arena by at least ``margin`` [m]."""

@@ -84,3 +84,32 @@ def test_simulated_scan_sees_wall_and_obstacle():
 def test_relative_goal():
     g = relative_goal(1.0, 1.0, math.pi / 2, np.array([1.0, 3.0, math.pi]))
     assert g == pytest.approx([2.0, 0.0, math.pi / 2])
+
+
+def test_box_and_arena_rays_match_segment_rays():
+    from navkit.geometry import rect_segments
+    from navkit.sensing import ray_arena_ranges, ray_box_ranges
+
+    rng = np.random.default_rng(0)
+    ang = np.linspace(-math.pi, math.pi, 721)
+    dirs = np.column_stack((np.cos(ang), np.sin(ang)))
+    for _ in range(20):
+        rects = np.column_stack(
+            (
+                rng.uniform(0, 10, (5, 2)),
+                rng.uniform(0.2, 1.0, (5, 2)),
+                rng.uniform(-math.pi, math.pi, 5),
+            )
+        )
+        o = rng.uniform(0, 10, 2)
+        a = ray_box_ranges(o[0], o[1], dirs, rects, 20.0)
+        b = ray_segment_ranges(o[0], o[1], dirs, rect_segments(rects), 20.0)
+        inside = (b < 20.0) & (a == 0.0)
+        assert np.allclose(a[~inside], b[~inside], atol=1e-9)
+    walls = np.array([[0, 0, 10, 0], [10, 0, 10, 6], [10, 6, 0, 6], [0, 6, 0, 0]], float)
+    o = (3.0, 2.0)
+    assert np.allclose(
+        ray_arena_ranges(*o, dirs, 10.0, 6.0, 50.0),
+        ray_segment_ranges(*o, dirs, walls, 50.0),
+        atol=1e-9,
+    )

@@ -1,0 +1,45 @@
+# navkit developer and user entry points. Everything installs into ./.venv.
+PY      ?= python3
+VENV    ?= .venv
+BIN     := $(VENV)/bin
+EPISODES ?= 1000
+WORKERS ?=
+EXECUTOR ?= local
+
+.PHONY: install demo test test-all lint typecheck bench reports clean
+
+$(BIN)/python:
+	$(PY) -m venv $(VENV)
+	$(BIN)/pip install -q --upgrade pip
+
+install: $(BIN)/python
+	$(BIN)/pip install -q -e ".[dev]"
+
+# The main job on an embedded default: a short comparison on generated scenes.
+demo: install
+	$(BIN)/navkit run --planner straight --scenario empty --seed 0 --plot demo.png
+	$(BIN)/python -m navkit.demo
+
+test: install
+	$(BIN)/ruff check .
+	$(BIN)/ruff format --check .
+	$(BIN)/mypy
+	$(BIN)/pytest -q -n 2
+
+test-all: install
+	$(BIN)/pytest -q -n 2 -m "slow or not slow"
+
+lint: install
+	$(BIN)/ruff check . && $(BIN)/ruff format --check .
+
+typecheck: install
+	$(BIN)/mypy
+
+bench: install
+	$(BIN)/python benchmarks/run_all.py
+
+reports: install
+	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(WORKERS),--workers $(WORKERS),)
+
+clean:
+	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache *.egg-info

@@ -1,0 +1,238 @@
+"""Compiled inner-loop kernels (numba): the laser and the footprint clearance.
+
+Why compiled code: one control step needs a 180-beam scan against ~10 nearby obstacles and a
+footprint clearance query. Vectorised numpy does each in 20-40 array operations whose fixed
+cost (about 1-2 us each) dominates at these sizes, which put a step at 150-250 us; the same
+loops compiled with numba run in a few microseconds. The numpy implementations in
+:mod:`navkit.sensing` and :mod:`navkit.geometry` remain the reference, and the tests check
+these kernels against them. ``cache=True`` stores the compiled code next to this file, so
+only the first process after an install pays the compile time (a few seconds).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from navkit.geometry import FloatArray
+
+
+@njit(cache=True, fastmath=False)
+def laser_scan(
+    ox: float,
+    oy: float,
+    theta: float,
+    angles: FloatArray,
+    circles: FloatArray,
+    rects: FloatArray,
+    width: float,
+    height: float,
+    walls: bool,
+    max_range: float,
+) -> FloatArray:  # pragma: no cover - compiled
+    """Ranges [m] of beams at ``angles`` (robot frame) from the sensor pose, against discs
+    ``(M, 3)``, oriented boxes ``(K, 5)`` and, if ``walls``, the arena's inside walls."""
+    nb = angles.shape[0]
+    out = np.full(nb, max_range)
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    ux = np.empty(nb)
+    uy = np.empty(nb)
+    for b in range(nb):
+        ca = math.cos(angles[b])
+        sa = math.sin(angles[b])
+        ux[b] = ct * ca - st * sa
+        uy[b] = st * ca + ct * sa
+    half_fov = max(abs(angles[0]), abs(angles[nb - 1]))
+    for m in range(circles.shape[0]):
+        cx = circles[m, 0] - ox
+        cy = circles[m, 1] - oy
+        r = circles[m, 2]
+        d2 = cx * cx + cy * cy
+        if d2 < r * r:
+            out[:] = 0.0
+            return out
+        d = math.sqrt(d2)
+        if d - r >= max_range:
+            continue
+        if half_fov <= 0.5 * math.pi and ct * cx + st * cy + r <= 0.0:
+            continue  # entirely behind the sensor
+        c2 = d2 - r * r
+        for b in range(nb):
+            proj = ux[b] * cx + uy[b] * cy
+            if proj <= 0.0:
+                continue
+            disc = proj * proj - c2
+            if disc < 0.0:
+                continue
+            t = proj - math.sqrt(disc)
+            if t < out[b]:
+                out[b] = t
+    for k in range(rects.shape[0]):
+        c = math.cos(rects[k, 4])
+        s = math.sin(rects[k, 4])
+        hx = 0.5 * rects[k, 2]
+        hy = 0.5 * rects[k, 3]
+        dx = ox - rects[k, 0]
+        dy = oy - rects[k, 1]
+        if math.sqrt(dx * dx + dy * dy) - math.sqrt(hx * hx + hy * hy) >= max_range:
+            continue
+        px = c * dx + s * dy
+        py = -s * dx + c * dy
+        if abs(px) <= hx and abs(py) <= hy:
+            out[:] = 0.0
+            return out
+        for b in range(nb):
+            vx = c * ux[b] + s * uy[b]
+            vy = -s * ux[b] + c * uy[b]
+            t0 = -math.inf
+            t1 = math.inf
+            if vx != 0.0:
+                a1 = (-hx - px) / vx
+                a2 = (hx - px) / vx
+                t0 = max(t0, min(a1, a2))
+                t1 = min(t1, max(a1, a2))
+            elif abs(px) > hx:
+                continue
+            if vy != 0.0:
+                a1 = (-hy - py) / vy
+                a2 = (hy - py) / vy
+                t0 = max(t0, min(a1, a2))
+                t1 = min(t1, max(a1, a2))
+            elif abs(py) > hy:
+                continue
+            if t1 >= t0 and t1 >= 0.0:
+                t = max(t0, 0.0)
+                if t < out[b]:
+                    out[b] = t
+    if walls:
+        for b in range(nb):
+            t = math.inf
+            if ux[b] > 0.0:
+                t = (width - ox) / ux[b]
+            elif ux[b] < 0.0:
+                t = -ox / ux[b]
+            if uy[b] > 0.0:
+                t = min(t, (height - oy) / uy[b])
+            elif uy[b] < 0.0:
+                t = min(t, -oy / uy[b])
+            t = max(t, 0.0)
+            if t < out[b]:
+                out[b] = t
+    return out
+
+
+@njit(cache=True)
+def _point_box_distance(
+    x: float, y: float, cx: float, cy: float, c: float, s: float, hx: float, hy: float
+) -> float:  # pragma: no cover - compiled
+    dx = x - cx
+    dy = y - cy
+    lx = abs(c * dx + s * dy) - hx
+    ly = abs(-s * dx + c * dy) - hy
+    lx = max(lx, 0.0)
+    ly = max(ly, 0.0)
+    return math.sqrt(lx * lx + ly * ly)
+
+
+@njit(cache=True)
+def _corners(
+    cx: float, cy: float, c: float, s: float, hx: float, hy: float
+) -> FloatArray:  # pragma: no cover - compiled
+    out = np.empty((4, 2))
+    sx = (1.0, -1.0, -1.0, 1.0)
+    sy = (1.0, 1.0, -1.0, -1.0)
+    for i in range(4):
+        lx = sx[i] * hx
+        ly = sy[i] * hy
+        out[i, 0] = cx + c * lx - s * ly
+        out[i, 1] = cy + s * lx + c * ly
+    return out
+
+
+@njit(cache=True)
+def _box_box_distance(a: FloatArray, b: FloatArray) -> float:  # pragma: no cover - compiled
+    ca, sa = math.cos(a[4]), math.sin(a[4])
+    cb, sb = math.cos(b[4]), math.sin(b[4])
+    ha, wa = 0.5 * a[2], 0.5 * a[3]
+    hb, wb = 0.5 * b[2], 0.5 * b[3]
+    pa = _corners(a[0], a[1], ca, sa, ha, wa)
+    pb = _corners(b[0], b[1], cb, sb, hb, wb)
+    # Separating-axis test on the 4 face normals.
+    axes = ((ca, sa), (-sa, ca), (cb, sb), (-sb, cb))
+    separated = False
+    for ax, ay in axes:
+        amin = math.inf
+        amax = -math.inf
+        bmin = math.inf
+        bmax = -math.inf
+        for i in range(4):
+            p = pa[i, 0] * ax + pa[i, 1] * ay
+            q = pb[i, 0] * ax + pb[i, 1] * ay
+            amin = min(amin, p)
+            amax = max(amax, p)
+            bmin = min(bmin, q)
+            bmax = max(bmax, q)
+        if amax < bmin or bmax < amin:
+            separated = True
+            break
+    if not separated:
+        return 0.0
+    d = math.inf
+    for i in range(4):
+        d = min(d, _point_box_distance(pa[i, 0], pa[i, 1], b[0], b[1], cb, sb, hb, wb))
+        d = min(d, _point_box_distance(pb[i, 0], pb[i, 1], a[0], a[1], ca, sa, ha, wa))
+    return d
+
+
+@njit(cache=True)
+def box_clearance(
+    box: FloatArray,
+    circles: FloatArray,
+    rects: FloatArray,
+    width: float,
+    height: float,
+    walls: bool,
+) -> float:  # pragma: no cover - compiled
+    """Distance [m] from the oriented box (5,) to the nearest disc, box or (if ``walls``)
+    arena wall; 0 when touching or overlapping."""
+    c = math.cos(box[4])
+    s = math.sin(box[4])
+    hx = 0.5 * box[2]
+    hy = 0.5 * box[3]
+    d = math.inf
+    for m in range(circles.shape[0]):
+        q = _point_box_distance(circles[m, 0], circles[m, 1], box[0], box[1], c, s, hx, hy)
+        d = min(d, max(q - circles[m, 2], 0.0))
+    rb = math.sqrt(hx * hx + hy * hy)
+    for k in range(rects.shape[0]):
+        # Bounding-circle lower bound first: skip the exact test when it cannot win.
+        dx = rects[k, 0] - box[0]
+        dy = rects[k, 1] - box[1]
+        rk = 0.5 * math.sqrt(rects[k, 2] ** 2 + rects[k, 3] ** 2)
+        if math.sqrt(dx * dx + dy * dy) - rb - rk >= d:
+            continue
+        d = min(d, _box_box_distance(box, rects[k]))
+    if walls:
+        p = _corners(box[0], box[1], c, s, hx, hy)
+        for i in range(4):
+            d = min(d, max(min(p[i, 0], p[i, 1], width - p[i, 0], height - p[i, 1]), 0.0))
+    return d
+
+
+@njit(cache=True)
+def disc_clearances(
+    box: FloatArray, positions: FloatArray, radii: FloatArray
+) -> FloatArray:  # pragma: no cover - compiled
+    """Distance [m] from the oriented box (5,) to each disc; 0 when overlapping."""
+    c = math.cos(box[4])
+    s = math.sin(box[4])
+    out = np.empty(positions.shape[0])
+    for m in range(positions.shape[0]):
+        q = _point_box_distance(
+            positions[m, 0], positions[m, 1], box[0], box[1], c, s, 0.5 * box[2], 0.5 * box[3]
+        )
+        out[m] = max(q - radii[m], 0.0)
+    return out

@@ -1,0 +1,720 @@
+"""ORCA pedestrians: optimal reciprocal collision avoidance.
+
+Implements the ORCA velocity-selection rule of
+
+    J. van den Berg, S. J. Guy, M. Lin, D. Manocha, "Reciprocal n-body collision avoidance",
+    Robotics Research (ISRR 2009), Springer Tracts in Advanced Robotics 70, 2011, pp. 3-19,
+
+following the RVO2 reference library (``Agent::computeNewVelocity``, ``linearProgram1/2/3``
+in RVO2 2.0.x, Apache-2.0) step by step:
+
+1. Every agent takes the nearest ``max_neighbors`` agents within ``neighbor_dist`` and
+   builds one ORCA half-plane per neighbour from the truncated velocity obstacle with time
+   horizon ``time_horizon``: it takes half of the smallest change ``u`` of the relative
+   velocity that leaves the velocity obstacle (reciprocity). Overlapping pairs use the
+   cut-off circle of one time step, which pushes them apart.
+2. Planner-driven robots (``AgentContext.others``) do not reciprocate: the agent takes full
+   responsibility (the whole ``u``) for them, with the same time horizon.
+3. Static obstacles give half-planes with the obstacle horizon ``time_horizon_obst``:
+   rectangles and the arena walls are convex polygons handled by RVO2's obstacle code
+   (legs, cut-off line, foreign legs, the "already covered" test); discs are handled
+   exactly by the velocity obstacle of a static disc (the agent-agent construction with
+   the other's velocity zero and full responsibility). A disc or edge already overlapped
+   forbids only velocities towards it, as RVO2 does for polygons.
+4. The new velocity is the point closest to the preferred velocity within all half-planes
+   and the max-speed disc (2-D incremental linear program, ``linearProgram2``). If that is
+   infeasible, ``linearProgram3`` minimises the largest violation of the agent half-planes
+   while keeping the obstacle half-planes hard.
+
+Arena walls: the arena ``ctx.bounds`` is bounded by four convex wall blocks of thickness
+``wall_thickness`` outside it (RVO2 would use one non-convex polygon; convex blocks keep
+every vertex convex, so this implementation omits RVO2's non-convex-vertex branches).
+
+What is vectorised: neighbour search and all agent-agent and agent-robot half-planes
+(numpy over all pairs), and the obstacle proximity query. The obstacle half-planes and the
+linear programs are short sequential loops per agent in plain Python floats (numpy's per
+call overhead is larger than these 2-D operations).
+
+Units: positions and radii [m], velocities [m/s], times [s].
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from navkit.agents import AgentContext, AgentGroup, AgentSpec
+from navkit.config import ConfigError, from_mapping, require
+from navkit.geometry import FloatArray, rect_corners
+
+RVO_EPSILON = 1e-5
+"""RVO2's tolerance for parallel lines and the 'already covered' test."""
+
+Line = tuple[float, float, float, float]
+"""An ORCA half-plane ``(point_x, point_y, dir_x, dir_y)``: velocities on the left of the
+directed line through ``point`` [m/s] along the unit ``dir`` are permitted."""
+
+
+@dataclass(frozen=True)
+class OrcaParams:
+    """ORCA parameters (the RVO2 agent defaults, scaled to pedestrians).
+
+    The defaults follow common pedestrian-simulation settings (e.g. CrowdNav uses 10 m /
+    10 neighbours / 5 s / 5 s; shorter horizons here make pedestrians less timid in the
+    10 m x 10 m arenas of the paper's scenarios).
+    """
+
+    neighbor_dist: float = 4.0
+    """Neighbour search radius [m] (centre to centre)."""
+    max_neighbors: int = 10
+    """Number of nearest agents taken into account."""
+    time_horizon: float = 2.0
+    """Time horizon [s] of the agent-agent (and agent-robot) velocity obstacles."""
+    time_horizon_obst: float = 1.0
+    """Time horizon [s] of the static-obstacle velocity obstacles."""
+    max_speed: float | None = None
+    """Speed limit [m/s] of the linear program; ``None``: each agent's preferred speed."""
+    react_to_others: bool = True
+    """Whether agents see (and avoid) the planner-driven robots in ``ctx.others``."""
+    goal_tolerance: float = 0.1
+    """Distance [m] at which a waypoint counts as reached."""
+    wall_thickness: float = 1.0
+    """Thickness [m] of the wall blocks placed outside the arena bounds."""
+    safety_margin: float = 0.0
+    """Added to every agent's radius [m] in the agent-agent and agent-robot velocity
+    obstacles (a personal-space buffer; CrowdNav's ``safety_space``). Not added for static
+    obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it."""
+    contact_guard: bool = True
+    """After ORCA, shorten the steps of agents that would still touch another agent within
+    the step (only possible where linearProgram3 had to violate a half-plane: a feasible
+    ORCA velocity is collision-free for ``time_horizon`` >= ``dt``). Not part of RVO2; it
+    makes agent-agent overlaps impossible in dense jams. ``False``: plain RVO2 behaviour."""
+
+    def __post_init__(self) -> None:
+        require(self.neighbor_dist > 0, "neighbor_dist", f"must be > 0, got {self.neighbor_dist}")
+        require(self.max_neighbors >= 0, "max_neighbors", f"must be >= 0, got {self.max_neighbors}")
+        require(self.time_horizon > 0, "time_horizon", f"must be > 0, got {self.time_horizon}")
+        require(
+            self.time_horizon_obst > 0,
+            "time_horizon_obst",
+            f"must be > 0, got {self.time_horizon_obst}",
+        )
+        require(
+            self.max_speed is None or self.max_speed > 0,
+            "max_speed",
+            f"must be > 0 or null, got {self.max_speed}",
+        )
+        require(
+            self.goal_tolerance > 0, "goal_tolerance", f"must be > 0, got {self.goal_tolerance}"
+        )
+        require(self.safety_margin >= 0, "safety_margin", f"must be >= 0, got {self.safety_margin}")
+        require(
+            self.wall_thickness > 0, "wall_thickness", f"must be > 0, got {self.wall_thickness}"
+        )
+
+
+def _make_params(cls: Any, params: Any) -> Any:
+    if params is None:
+        return cls()
+    if isinstance(params, cls):
+        return params
+    if isinstance(params, Mapping):
+        return from_mapping(cls, params, cls.__name__)
+    raise ConfigError(f"{cls.__name__}: expected a mapping, got {type(params).__name__}")
+
+
+# -- linear programs (RVO2 linearProgram1/2/3), plain floats -------------------------------
+def _lp1(
+    lines: list[Line], k: int, radius: float, optx: float, opty: float, direction_opt: bool
+) -> tuple[float, float] | None:
+    """Best point on line ``k`` within the disc of ``radius`` and lines ``0..k-1``; ``None``
+    if there is none (RVO2 ``linearProgram1``)."""
+    px, py, dx, dy = lines[k]
+    dot = px * dx + py * dy
+    disc = dot * dot + radius * radius - (px * px + py * py)
+    if disc < 0.0:
+        return None  # the max-speed disc fully invalidates line k
+    sq = math.sqrt(disc)
+    t_left = -dot - sq
+    t_right = -dot + sq
+    for i in range(k):
+        qx, qy, ex, ey = lines[i]
+        denom = dx * ey - dy * ex
+        numer = ex * (py - qy) - ey * (px - qx)
+        if -RVO_EPSILON <= denom <= RVO_EPSILON:  # (almost) parallel
+            if numer < 0.0:
+                return None
+            continue
+        t = numer / denom
+        if denom >= 0.0:
+            if t < t_right:
+                t_right = t
+        elif t > t_left:
+            t_left = t
+        if t_left > t_right:
+            return None
+    if direction_opt:
+        t = t_right if optx * dx + opty * dy > 0.0 else t_left
+    else:
+        t = dx * (optx - px) + dy * (opty - py)
+        if t < t_left:
+            t = t_left
+        elif t > t_right:
+            t = t_right
+    return px + t * dx, py + t * dy
+
+
+def _lp2(
+    lines: list[Line], radius: float, optx: float, opty: float, direction_opt: bool
+) -> tuple[int, float, float]:
+    """Point closest to ``opt`` (or furthest along it, ``direction_opt``) in all half-planes
+    and the disc; returns ``(index of the first infeasible line or len(lines), x, y)``
+    (RVO2 ``linearProgram2``)."""
+    if direction_opt:
+        rx, ry = optx * radius, opty * radius
+    else:
+        n2 = optx * optx + opty * opty
+        if n2 > radius * radius:
+            s = radius / math.sqrt(n2)
+            rx, ry = optx * s, opty * s
+        else:
+            rx, ry = optx, opty
+    for i in range(len(lines)):
+        px, py, dx, dy = lines[i]
+        if dx * (py - ry) - dy * (px - rx) > 0.0:
+            res = _lp1(lines, i, radius, optx, opty, direction_opt)
+            if res is None:
+                return i, rx, ry
+            rx, ry = res
+    return len(lines), rx, ry
+
+
+def _lp3(
+    lines: list[Line], n_obst: int, begin: int, radius: float, rx: float, ry: float
+) -> tuple[float, float]:
+    """Minimise the largest violation of the non-obstacle lines from ``begin`` on, keeping
+    the first ``n_obst`` lines hard (RVO2 ``linearProgram3``)."""
+    distance = 0.0
+    for i in range(begin, len(lines)):
+        px, py, dx, dy = lines[i]
+        if dx * (py - ry) - dy * (px - rx) > distance:
+            proj = lines[:n_obst]
+            for j in range(n_obst, i):
+                qx, qy, ex, ey = lines[j]
+                det = dx * ey - dy * ex
+                if -RVO_EPSILON <= det <= RVO_EPSILON:
+                    if dx * ex + dy * ey > 0.0:
+                        continue  # same direction
+                    lx, ly = 0.5 * (px + qx), 0.5 * (py + qy)
+                else:
+                    s = (ex * (py - qy) - ey * (px - qx)) / det
+                    lx, ly = px + s * dx, py + s * dy
+                nx, ny = ex - dx, ey - dy
+                nn = math.sqrt(nx * nx + ny * ny)
+                proj.append((lx, ly, nx / nn, ny / nn))
+            fail, tx, ty = _lp2(proj, radius, -dy, dx, True)
+            if fail >= len(proj):
+                # Otherwise (floating-point trouble only) the current result is kept.
+                rx, ry = tx, ty
+            distance = dx * (py - ry) - dy * (px - rx)
+    return rx, ry
+
+
+# -- static obstacles ----------------------------------------------------------------------
+@dataclass
+class _Obstacles:
+    """Static obstacles in ORCA form: convex-polygon edges and discs."""
+
+    a: FloatArray  # (E, 2) edge start vertices, polygons counter-clockwise
+    b: FloatArray  # (E, 2) edge end vertices (next vertex)
+    ab: FloatArray  # (E, 2) b - a
+    ab_sq: FloatArray  # (E,) |b - a|^2
+    edges: list[tuple[float, ...]]
+    """Per edge ``(ax, ay, bx, by, ux, uy, prev_ux, prev_uy, next_ux, next_uy)``: vertices,
+    own unit direction, unit directions of the previous and next edge."""
+    circles: FloatArray  # (M, 3)
+    circle_rows: list[tuple[float, float, float]]
+
+
+def _build_obstacles(
+    circles: FloatArray, rects: FloatArray, bounds: tuple[float, float, float, float], wall: float
+) -> _Obstacles:
+    xmin, ymin, xmax, ymax = (float(v) for v in bounds)
+    w, h = xmax - xmin, ymax - ymin
+    walls = np.array(
+        [
+            [xmin - 0.5 * wall, 0.5 * (ymin + ymax), wall, h + 2 * wall, 0.0],
+            [xmax + 0.5 * wall, 0.5 * (ymin + ymax), wall, h + 2 * wall, 0.0],
+            [0.5 * (xmin + xmax), ymin - 0.5 * wall, w + 2 * wall, wall, 0.0],
+            [0.5 * (xmin + xmax), ymax + 0.5 * wall, w + 2 * wall, wall, 0.0],
+        ]
+    )
+    boxes = np.concatenate((np.asarray(rects, dtype=float).reshape(-1, 5), walls), axis=0)
+    corners = rect_corners(boxes)  # (K, 4, 2), counter-clockwise
+    a = corners.reshape(-1, 2)
+    b = np.roll(corners, -1, axis=1).reshape(-1, 2)
+    ab = b - a
+    ab_sq = (ab**2).sum(axis=1)
+    u = (ab / np.sqrt(ab_sq)[:, None]).reshape(-1, 4, 2)
+    prev_u = np.roll(u, 1, axis=1).reshape(-1, 2)
+    next_u = np.roll(u, -1, axis=1).reshape(-1, 2)
+    rows = np.concatenate((a, b, u.reshape(-1, 2), prev_u, next_u), axis=1)
+    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    return _Obstacles(
+        a=a,
+        b=b,
+        ab=ab,
+        ab_sq=ab_sq,
+        edges=[tuple(r) for r in rows.tolist()],
+        circles=circles,
+        circle_rows=[(c[0], c[1], c[2]) for c in circles.tolist()],
+    )
+
+
+def _edge_lines(
+    lines: list[Line],
+    edges: list[tuple[float, ...]],
+    order: list[int],
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    r: float,
+    inv_t: float,
+) -> None:
+    """Append the ORCA lines of the polygon edges ``order`` (nearest first) for one agent
+    at ``p`` with velocity ``v`` and radius ``r`` (RVO2 obstacle part, convex vertices)."""
+    r_sq = r * r
+    rinv = r * inv_t
+    for e in order:
+        ax, ay, bx, by, ux, uy, pux, puy, nux, nuy = edges[e]
+        r1x, r1y = ax - px, ay - py
+        r2x, r2y = bx - px, by - py
+        covered = False
+        for lpx, lpy, ldx, ldy in lines:
+            if (inv_t * r1x - lpx) * ldy - (inv_t * r1y - lpy) * ldx - rinv >= -RVO_EPSILON and (
+                inv_t * r2x - lpx
+            ) * ldy - (inv_t * r2y - lpy) * ldx - rinv >= -RVO_EPSILON:
+                covered = True
+                break
+        if covered:
+            continue
+        d1 = r1x * r1x + r1y * r1y
+        d2 = r2x * r2x + r2y * r2y
+        ox, oy = bx - ax, by - ay
+        s = (-r1x * ox - r1y * oy) / (ox * ox + oy * oy)
+        lx, ly = -r1x - s * ox, -r1y - s * oy
+        d_line = lx * lx + ly * ly
+        if s < 0.0 and d1 <= r_sq:  # collision with the left vertex
+            n = math.sqrt(d1)
+            if n > 0.0:
+                lines.append((0.0, 0.0, -r1y / n, r1x / n))
+            continue
+        if s > 1.0 and d2 <= r_sq:  # collision with the right vertex
+            n = math.sqrt(d2)
+            if n > 0.0 and r2x * nuy - r2y * nux >= 0.0:
+                lines.append((0.0, 0.0, -r2y / n, r2x / n))
+            continue
+        if 0.0 <= s <= 1.0 and d_line <= r_sq:  # collision with the edge
+            lines.append((0.0, 0.0, -ux, -uy))
+            continue
+        # No collision: legs. Seen obliquely, both legs come from one vertex.
+        same = False
+        if s < 0.0 and d_line <= r_sq:  # the left vertex defines the velocity obstacle
+            same = True
+            leg = math.sqrt(d1 - r_sq)
+            llx, lly = (r1x * leg - r1y * r) / d1, (r1x * r + r1y * leg) / d1
+            rlx, rly = (r1x * leg + r1y * r) / d1, (-r1x * r + r1y * leg) / d1
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = ax, ay, ux, uy, pux, puy
+            o2x, o2y, o2ux, o2uy = ax, ay, ux, uy
+        elif s > 1.0 and d_line <= r_sq:  # the right vertex defines it
+            same = True
+            leg = math.sqrt(d2 - r_sq)
+            llx, lly = (r2x * leg - r2y * r) / d2, (r2x * r + r2y * leg) / d2
+            rlx, rly = (r2x * leg + r2y * r) / d2, (-r2x * r + r2y * leg) / d2
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = bx, by, nux, nuy, ux, uy
+            o2x, o2y, o2ux, o2uy = bx, by, nux, nuy
+        else:
+            leg1 = math.sqrt(d1 - r_sq)
+            llx, lly = (r1x * leg1 - r1y * r) / d1, (r1x * r + r1y * leg1) / d1
+            leg2 = math.sqrt(d2 - r_sq)
+            rlx, rly = (r2x * leg2 + r2y * r) / d2, (-r2x * r + r2y * leg2) / d2
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = ax, ay, ux, uy, pux, puy
+            o2x, o2y, o2ux, o2uy = bx, by, nux, nuy
+        # A leg pointing into the neighbouring edge is replaced by that edge (foreign).
+        left_foreign = right_foreign = False
+        if llx * (-o1puy) - lly * (-o1pux) >= 0.0:
+            llx, lly = -o1pux, -o1puy
+            left_foreign = True
+        if rlx * o2uy - rly * o2ux <= 0.0:
+            rlx, rly = o2ux, o2uy
+            right_foreign = True
+        lcx, lcy = inv_t * (o1x - px), inv_t * (o1y - py)
+        rcx, rcy = inv_t * (o2x - px), inv_t * (o2y - py)
+        cvx, cvy = rcx - lcx, rcy - lcy
+        wlx, wly = vx - lcx, vy - lcy
+        wrx, wry = vx - rcx, vy - rcy
+        t = 0.5 if same else (wlx * cvx + wly * cvy) / (cvx * cvx + cvy * cvy)
+        t_left = wlx * llx + wly * lly
+        t_right = wrx * rlx + wry * rly
+        if (t < 0.0 and t_left < 0.0) or (same and t_left < 0.0 and t_right < 0.0):
+            n = math.sqrt(wlx * wlx + wly * wly)  # project on the left cut-off circle
+            uwx, uwy = wlx / n, wly / n
+            lines.append((lcx + rinv * uwx, lcy + rinv * uwy, uwy, -uwx))
+            continue
+        if t > 1.0 and t_right < 0.0:
+            n = math.sqrt(wrx * wrx + wry * wry)  # project on the right cut-off circle
+            uwx, uwy = wrx / n, wry / n
+            lines.append((rcx + rinv * uwx, rcy + rinv * uwy, uwy, -uwx))
+            continue
+        inf = math.inf
+        if t < 0.0 or t > 1.0 or same:
+            d_cut = inf
+        else:
+            qx, qy = wlx - t * cvx, wly - t * cvy
+            d_cut = qx * qx + qy * qy
+        if t_left < 0.0:
+            d_left = inf
+        else:
+            qx, qy = wlx - t_left * llx, wly - t_left * lly
+            d_left = qx * qx + qy * qy
+        if t_right < 0.0:
+            d_right = inf
+        else:
+            qx, qy = wrx - t_right * rlx, wry - t_right * rly
+            d_right = qx * qx + qy * qy
+        if d_cut <= d_left and d_cut <= d_right:  # project on the cut-off line
+            dx, dy = -o1ux, -o1uy
+            lines.append((lcx - rinv * dy, lcy + rinv * dx, dx, dy))
+        elif d_left <= d_right:  # project on the left leg
+            if not left_foreign:
+                lines.append((lcx - rinv * lly, lcy + rinv * llx, llx, lly))
+        elif not right_foreign:  # project on the right leg
+            dx, dy = -rlx, -rly
+            lines.append((rcx - rinv * dy, rcy + rinv * dx, dx, dy))
+
+
+def _disc_line(
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    r: float,
+    cx: float,
+    cy: float,
+    cr: float,
+    inv_t: float,
+) -> Line | None:
+    """ORCA line of a static disc ``(cx, cy, cr)`` for one agent (full responsibility);
+    ``None`` if the agent sits exactly on the disc centre (no direction to leave by)."""
+    rx, ry = cx - px, cy - py
+    dist_sq = rx * rx + ry * ry
+    comb = r + cr
+    comb_sq = comb * comb
+    if dist_sq <= comb_sq:  # overlapping: forbid velocities towards the disc centre
+        n = math.sqrt(dist_sq)
+        if n == 0.0:
+            return None
+        return (0.0, 0.0, -ry / n, rx / n)
+    wx, wy = vx - inv_t * rx, vy - inv_t * ry
+    w_sq = wx * wx + wy * wy
+    dot1 = wx * rx + wy * ry
+    if dot1 < 0.0 and dot1 * dot1 > comb_sq * w_sq:  # project on the cut-off circle
+        wl = math.sqrt(w_sq)
+        uwx, uwy = wx / wl, wy / wl
+        dx, dy = uwy, -uwx
+        s = comb * inv_t - wl
+        ux, uy = s * uwx, s * uwy
+    else:  # project on the legs
+        leg = math.sqrt(dist_sq - comb_sq)
+        if rx * wy - ry * wx > 0.0:
+            dx, dy = (rx * leg - ry * comb) / dist_sq, (rx * comb + ry * leg) / dist_sq
+        else:
+            dx, dy = -(rx * leg + ry * comb) / dist_sq, -(-rx * comb + ry * leg) / dist_sq
+        dot2 = vx * dx + vy * dy
+        ux, uy = dot2 * dx - vx, dot2 * dy - vy
+    return (vx + ux, vy + uy, dx, dy)
+
+
+def _pair_lines(
+    rel: FloatArray,
+    relv: FloatArray,
+    comb: FloatArray,
+    vel: FloatArray,
+    share: FloatArray,
+    inv_tau: float,
+    inv_dt: float,
+    tiebreak: FloatArray,
+) -> FloatArray:
+    """Vectorised agent-agent ORCA lines (RVO2's agent part) for pairs ``(..., 2)``:
+    ``rel`` = other - self position [m], ``relv`` = self - other velocity [m/s], ``comb``
+    combined radius [m], ``vel`` own velocity, ``share`` the agent's share of the
+    avoidance (0.5 reciprocal, 1 for non-reciprocating robots). ``tiebreak`` (``(..., 2)``
+    unit vectors, antisymmetric between the two agents of a pair) orients the push of two
+    agents at the same position with the same velocity. Returns ``(..., 4)`` lines."""
+    rx, ry = rel[..., 0], rel[..., 1]
+    vrx, vry = relv[..., 0], relv[..., 1]
+    dist_sq = rx * rx + ry * ry
+    comb_sq = comb * comb
+    coll = dist_sq <= comb_sq
+    inv_h = np.where(coll, inv_dt, inv_tau)  # collision: cut-off circle of one time step
+    wx = vrx - inv_h * rx
+    wy = vry - inv_h * ry
+    w_sq = wx * wx + wy * wy
+    dot1 = wx * rx + wy * ry
+    cut = coll | ((dot1 < 0.0) & (dot1 * dot1 > comb_sq * w_sq))
+    wl = np.sqrt(w_sq)
+    zero = wl <= 1e-12
+    wl_safe = np.where(zero, 1.0, wl)
+    uwx = np.where(zero, -tiebreak[..., 0], wx / wl_safe)
+    uwy = np.where(zero, -tiebreak[..., 1], wy / wl_safe)
+    cs = comb * inv_h - wl
+    # legs (only meaningful where not cut)
+    d_safe = np.where(coll, 1.0, dist_sq)
+    leg = np.sqrt(np.where(coll, 0.0, dist_sq - comb_sq))
+    left = rx * wy - ry * wx > 0.0
+    ldx = np.where(left, rx * leg - ry * comb, -(rx * leg + ry * comb)) / d_safe
+    ldy = np.where(left, rx * comb + ry * leg, -(-rx * comb + ry * leg)) / d_safe
+    dot2 = vrx * ldx + vry * ldy
+    dx = np.where(cut, uwy, ldx)
+    dy = np.where(cut, -uwx, ldy)
+    ux = np.where(cut, cs * uwx, dot2 * ldx - vrx)
+    uy = np.where(cut, cs * uwy, dot2 * ldy - vry)
+    out = np.empty((*rx.shape, 4))
+    out[..., 0] = vel[..., 0] + share * ux
+    out[..., 1] = vel[..., 1] + share * uy
+    out[..., 2] = dx
+    out[..., 3] = dy
+    return out
+
+
+def _contact_guard(
+    pos: FloatArray, vel: FloatArray, rad: FloatArray, dt: float, iterations: int = 8
+) -> FloatArray:
+    """Scale velocities down so that no two agents come into contact during the step.
+
+    For every pair that is apart now and would touch within ``dt`` [s] moving with ``vel``
+    [m/s], both velocities are scaled by the fraction of the step until contact; repeated
+    ``iterations`` times, after which agents still in conflict stop (two agents that are
+    apart and both stand still cannot touch, so the result is contact-free). Pairs that
+    already overlap may not approach further. Scaling keeps every obstacle half-plane
+    satisfied (they all contain the zero velocity)."""
+    n = len(pos)
+    d = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
+    comb = rad[:, None] + rad[None, :]
+    dd = (d**2).sum(-1)
+    c2 = comb**2
+    np.fill_diagonal(dd, np.inf)
+    s = np.ones(n)
+    for it in range(iterations + 1):
+        v = vel * s[:, None]
+        w = v[None, :, :] - v[:, None, :]  # relative velocity of j seen from i
+        ww = (w**2).sum(-1)
+        dw = (d * w).sum(-1)
+        # Contact time: smallest t >= 0 with |d + w t| = comb (only when approaching).
+        disc = dw * dw - ww * np.where(np.isfinite(dd), dd - c2, 0.0)
+        approaching = dw < 0.0
+        with np.errstate(invalid="ignore", divide="ignore"):
+            t_c = np.where(
+                dd > c2,
+                (-dw - np.sqrt(np.maximum(disc, 0.0))) / np.where(ww > 0, ww, 1.0),
+                0.0,
+            )
+        conflict = approaching & (disc > 0.0) & (t_c < dt)
+        if not conflict.any():
+            return v
+        bad = conflict.any(axis=1)
+        if it == iterations:
+            s[bad] = 0.0
+            return vel * s[:, None]
+        f = np.where(conflict, np.clip(t_c / dt, 0.0, 1.0) * (1.0 - 1e-6), 1.0).min(axis=1)
+        s = s * np.where(bad, f, 1.0)
+    return vel * s[:, None]
+
+
+class OrcaAgents(AgentGroup):
+    """The ``orca`` model: reactive pedestrians choosing velocities by ORCA (see the module
+    docstring for the algorithm and its source). Parameters: :class:`OrcaParams`, given as
+    the ``params`` keyword (a mapping or an :class:`OrcaParams`)."""
+
+    Params = OrcaParams
+
+    def __init__(
+        self,
+        specs: list[AgentSpec],
+        rng: np.random.Generator,
+        params: OrcaParams | Mapping[str, Any] | None = None,
+    ) -> None:
+        super().__init__(specs, rng)
+        self.params: OrcaParams = _make_params(OrcaParams, params)
+        self._obst_key: tuple[bytes, bytes, tuple[float, ...]] | None = None
+        self._obst: _Obstacles | None = None
+        self.infeasible_count = 0
+        """Agent-steps on which linearProgram3 was needed (diagnostic)."""
+
+    def _obstacles(self, ctx: AgentContext) -> _Obstacles:
+        circles = np.asarray(ctx.circles, dtype=float)
+        rects = np.asarray(ctx.rects, dtype=float)
+        key = (circles.tobytes(), rects.tobytes(), tuple(float(b) for b in ctx.bounds))
+        if self._obst is None or key != self._obst_key:
+            self._obst = _build_obstacles(circles, rects, ctx.bounds, self.params.wall_thickness)
+            self._obst_key = key
+        return self._obst
+
+    def preferred_velocities_dt(self, dt: float) -> FloatArray:
+        """Velocity [m/s] toward each goal at the preferred speed, capped so that an agent
+        reaches its goal exactly in one step of ``dt`` [s] instead of overshooting."""
+        d = self.goals - self.positions
+        dist = np.hypot(d[:, 0], d[:, 1])
+        speed = np.minimum(self.pref_speeds, dist / dt)
+        safe = np.where(dist > 1e-12, dist, 1.0)
+        return d * (np.where(dist > 1e-12, speed, 0.0) / safe)[:, None]
+
+    def step(self, dt: float, ctx: AgentContext) -> None:
+        """Advance all agents by ``dt`` [s] with ORCA velocities."""
+        if not dt > 0:
+            raise ConfigError(f"dt: must be > 0, got {dt}")
+        n = len(self)
+        if n == 0:
+            return
+        prm = self.params
+        pos = self.positions
+        vel = self.velocities
+        rad = self.radii
+        pref = self.preferred_velocities_dt(dt)
+        vmax = self.pref_speeds if prm.max_speed is None else np.full(n, prm.max_speed)
+        vmax = np.maximum(vmax, 1e-9)
+        inv_tau = 1.0 / prm.time_horizon
+        inv_to = 1.0 / prm.time_horizon_obst
+        inv_dt = 1.0 / dt
+
+        # -- agent neighbours: nearest max_neighbors within neighbor_dist (vectorised) ----
+        rel_all = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
+        d2 = rel_all[..., 0] ** 2 + rel_all[..., 1] ** 2
+        np.fill_diagonal(d2, np.inf)
+        k = min(prm.max_neighbors, n - 1)
+        blocks_rel = []
+        blocks_relv = []
+        blocks_comb = []
+        blocks_share = []
+        blocks_tb = []
+        blocks_ok = []
+        if k > 0:
+            nb = np.argsort(d2, axis=1, kind="stable")[:, :k]  # (n, k)
+            rows = np.arange(n)[:, None]
+            blocks_ok.append(d2[rows, nb] < prm.neighbor_dist**2)
+            blocks_rel.append(rel_all[rows, nb])
+            blocks_relv.append(vel[:, None, :] - vel[nb])
+            blocks_comb.append(rad[:, None] + rad[nb] + 2.0 * prm.safety_margin)
+            blocks_share.append(np.full((n, k), 0.5))
+            sgn = np.where(nb > rows, 1.0, -1.0)
+            blocks_tb.append(np.stack((sgn, np.zeros_like(sgn)), axis=-1))
+        oth = ctx.others
+        m = len(oth.radii) if prm.react_to_others else 0
+        if m:
+            opos = np.asarray(oth.positions, dtype=float).reshape(m, 2)
+            ovel = np.asarray(oth.velocities, dtype=float).reshape(m, 2)
+            orad = np.asarray(oth.radii, dtype=float).reshape(m)
+            rel_o = opos[None, :, :] - pos[:, None, :]
+            blocks_ok.append(
+                rel_o[..., 0] ** 2 + rel_o[..., 1] ** 2 < (prm.neighbor_dist + orad[None]) ** 2
+            )
+            blocks_rel.append(rel_o)
+            blocks_relv.append(vel[:, None, :] - ovel[None, :, :])
+            blocks_comb.append(rad[:, None] + orad[None, :] + 2.0 * prm.safety_margin)
+            blocks_share.append(np.ones((n, m)))
+            blocks_tb.append(np.broadcast_to(np.array([1.0, 0.0]), (n, m, 2)))
+        if blocks_ok:
+            ok = np.concatenate(blocks_ok, axis=1)
+            pair = _pair_lines(
+                np.concatenate(blocks_rel, axis=1),
+                np.concatenate(blocks_relv, axis=1),
+                np.concatenate(blocks_comb, axis=1),
+                np.broadcast_to(vel[:, None, :], (n, ok.shape[1], 2)),
+                np.concatenate(blocks_share, axis=1),
+                inv_tau,
+                inv_dt,
+                np.concatenate(blocks_tb, axis=1),
+            )
+            flat = [tuple(x) for x in pair[ok].tolist()]
+            ends = np.cumsum(ok.sum(axis=1)).tolist()
+        else:
+            flat = []
+            ends = [0] * n
+
+        # -- static obstacles near each agent (vectorised proximity query) ---------------
+        ob = self._obstacles(ctx)
+        rng_o = prm.time_horizon_obst * vmax + rad  # RVO2 obstacle range [m]
+        # Polygon edges: visible (agent on the outer, right side) and within range.
+        ap = pos[:, None, :] - ob.a[None, :, :]  # (n, E, 2)
+        side = ap[..., 0] * ob.ab[None, :, 1] - ap[..., 1] * ob.ab[None, :, 0]  # >0: right
+        s = np.clip(
+            (ap[..., 0] * ob.ab[None, :, 0] + ap[..., 1] * ob.ab[None, :, 1]) / ob.ab_sq[None, :],
+            0.0,
+            1.0,
+        )
+        qx = ap[..., 0] - s * ob.ab[None, :, 0]
+        qy = ap[..., 1] - s * ob.ab[None, :, 1]
+        e_d2 = qx * qx + qy * qy
+        e_ok = (side > 0.0) & (e_d2 < (rng_o**2)[:, None])
+        e_key = np.where(e_ok, e_d2, np.inf)
+        e_cnt = e_ok.sum(axis=1).tolist()
+        e_order = np.argsort(e_key, axis=1, kind="stable").tolist()
+        if len(ob.circles):
+            cd = (
+                np.hypot(
+                    pos[:, None, 0] - ob.circles[None, :, 0],
+                    pos[:, None, 1] - ob.circles[None, :, 1],
+                )
+                - ob.circles[None, :, 2]
+            )
+            c_ok = cd < rng_o[:, None]
+            c_cnt = c_ok.sum(axis=1).tolist()
+            c_order = np.argsort(np.where(c_ok, cd, np.inf), axis=1, kind="stable").tolist()
+        else:
+            c_cnt = [0] * n
+            c_order = [[] for _ in range(n)]
+
+        # -- per-agent half-planes and linear programs (plain floats) --------------------
+        pl = pos.tolist()
+        vl = vel.tolist()
+        rl = rad.tolist()
+        prefl = pref.tolist()
+        vmaxl = vmax.tolist()
+        new_v = [(0.0, 0.0)] * n
+        edges = ob.edges
+        crow = ob.circle_rows
+        start = 0
+        n_infeasible = 0
+        for i in range(n):
+            px, py = pl[i]
+            vx, vy = vl[i]
+            r = rl[i]
+            lines: list[Line] = []
+            if e_cnt[i]:
+                _edge_lines(lines, edges, e_order[i][: e_cnt[i]], px, py, vx, vy, r, inv_to)
+            for c in c_order[i][: c_cnt[i]]:
+                cx, cy, cr = crow[c]
+                ln = _disc_line(px, py, vx, vy, r, cx, cy, cr, inv_to)
+                if ln is not None:
+                    lines.append(ln)
+            n_obst = len(lines)
+            lines.extend(flat[start : ends[i]])
+            start = ends[i]
+            optx, opty = prefl[i]
+            fail, rx, ry = _lp2(lines, vmaxl[i], optx, opty, False)
+            if fail < len(lines):
+                n_infeasible += 1
+                rx, ry = _lp3(lines, n_obst, fail, vmaxl[i], rx, ry)
+            new_v[i] = (rx, ry)
+        self.infeasible_count += n_infeasible
+        new_vel = np.array(new_v, dtype=float)
+        if prm.contact_guard and n_infeasible:
+            new_vel = _contact_guard(pos, new_vel, rad, dt)
+        self.velocities = new_vel
+        self.positions = pos + self.velocities * dt
+        self.update_goals(ctx, tolerance=prm.goal_tolerance)
