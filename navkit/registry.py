@@ -107,7 +107,8 @@ def parse_spec(spec: str) -> tuple[str, dict[str, str]]:
 def _load(entry: Entry) -> type:
     mod, _, attr = entry.entry_point.partition(":")
     module = importlib.import_module(mod)  # import errors propagate: never swallowed
-    return getattr(module, attr)  # type: ignore[no-any-return]
+    cls: type = getattr(module, attr)
+    return cls
 
 
 def planner_class(id: str) -> type[Planner]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -28,7 +29,7 @@ ROBOT_COLOURS = [
 ]
 
 
-def _setup(scenario: Scenario):  # type: ignore[no-untyped-def]
+def _setup(scenario: Scenario) -> Any:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -81,7 +82,15 @@ def plot_episodes(
         ax.add_patch(Polygon(_robot_polygon(scenario, ep.states[0, :3]), fc="none", ec=colour))
         ax.add_patch(Polygon(_robot_polygon(scenario, ep.states[-1, :3]), fc=colour, alpha=0.7))
         ax.plot(ep.goal[0], ep.goal[1], "*", color=colour, ms=12)
-        ax.add_patch(Circle(ep.goal[:2], scenario.goal_tolerance, fc="none", ec=colour, ls="--"))
+        ax.add_patch(
+            Circle(
+                (float(ep.goal[0]), float(ep.goal[1])),
+                scenario.goal_tolerance,
+                fc="none",
+                ec=colour,
+                ls="--",
+            )
+        )
     if title is None and episodes:
         e = episodes[0]
         outs = ", ".join(sorted({x.outcome.value for x in episodes}))
@@ -124,7 +133,7 @@ def animate_episodes(
         agent_patches.append(c)
     label = ax.text(0.02, 0.98, "", transform=ax.transAxes, va="top", fontsize=8)
 
-    def draw(k: int):  # type: ignore[no-untyped-def]
+    def draw(k: int) -> list[Any]:
         for ep, patch, trail, pl in zip(episodes, robot_patches, trails, plan_lines, strict=True):
             kk = min(k, len(ep.states) - 1)
             patch.set_xy(_robot_polygon(scenario, ep.states[kk, :3]))

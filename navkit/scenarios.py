@@ -127,7 +127,8 @@ class Scenario:
 
     def to_dict(self) -> dict[str, Any]:
         """Plain-data form (what :func:`save_scenario` writes)."""
-        return to_mapping(self)  # type: ignore[no-any-return]
+        out: dict[str, Any] = to_mapping(self)
+        return out
 
 
 def _check_box_in_arena(box: np.ndarray, w: float, h: float, where: str, pose: Any) -> None:
@@ -419,7 +420,7 @@ def _generate(
             if len(agents) < n_ped:
                 return None
         time_limit = 60.0
-        robots = (RobotSpec(start, goal),)
+        robots: tuple[RobotSpec, ...] = (RobotSpec(start, goal),)
     elif family == "agents8":
         centre = np.array((w / 2, h / 2))
         radius = rng.uniform(2.2, 2.8)

@@ -491,8 +491,7 @@ def _decide(
     if tp is not None:
         tp.update(st.x, st.y)
     if planner.kind == "command":
-        obs = sim.observe(i, planner.needs_costmap, planner.oracle)
-        res = planner.plan(obs)
+        res = planner.plan(sim.observe(i, planner.needs_costmap, planner.oracle))
         latencies.append(res.latency)
         statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
         if isinstance(res.plan, CommandPlan):

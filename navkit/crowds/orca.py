@@ -84,7 +84,7 @@ class OrcaParams:
     """Distance [m] at which a waypoint counts as reached."""
     wall_thickness: float = 1.0
     """Thickness [m] of the wall blocks placed outside the arena bounds."""
-    safety_margin: float = 0.0
+    safety_margin: float = 0.05
     """Added to every agent's radius [m] in the agent-agent and agent-robot velocity
     obstacles (a personal-space buffer; CrowdNav's ``safety_space``). Not added for static
     obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it."""
@@ -498,41 +498,39 @@ def _contact_guard(
     """Scale velocities down so that no two agents come into contact during the step.
 
     For every pair that is apart now and would touch within ``dt`` [s] moving with ``vel``
-    [m/s], both velocities are scaled by the fraction of the step until contact; repeated
-    ``iterations`` times, after which agents still in conflict stop (two agents that are
-    apart and both stand still cannot touch, so the result is contact-free). Pairs that
-    already overlap may not approach further. Scaling keeps every obstacle half-plane
-    satisfied (they all contain the zero velocity)."""
+    [m/s], both velocities are scaled by the fraction of the step until contact. After
+    ``iterations`` such rounds, agents still in conflict stop, round after round, until no
+    conflict is left (two agents that are apart and both stand still cannot touch, and each
+    round stops at least one more agent, so this ends contact-free). Pairs that already
+    overlap may not approach further. Scaling keeps every obstacle half-plane satisfied
+    (they all contain the zero velocity)."""
     n = len(pos)
     d = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
     comb = rad[:, None] + rad[None, :]
     dd = (d**2).sum(-1)
-    c2 = comb**2
-    np.fill_diagonal(dd, np.inf)
+    gap2 = dd - comb**2
+    apart = gap2 > 0.0
+    np.fill_diagonal(apart, False)
     s = np.ones(n)
-    for it in range(iterations + 1):
+    for it in range(iterations + n + 1):
         v = vel * s[:, None]
-        w = v[None, :, :] - v[:, None, :]  # relative velocity of j seen from i
+        w = v[None, :, :] - v[:, None, :]  # velocity of j relative to i
         ww = (w**2).sum(-1)
         dw = (d * w).sum(-1)
-        # Contact time: smallest t >= 0 with |d + w t| = comb (only when approaching).
-        disc = dw * dw - ww * np.where(np.isfinite(dd), dd - c2, 0.0)
         approaching = dw < 0.0
-        with np.errstate(invalid="ignore", divide="ignore"):
-            t_c = np.where(
-                dd > c2,
-                (-dw - np.sqrt(np.maximum(disc, 0.0))) / np.where(ww > 0, ww, 1.0),
-                0.0,
-            )
-        conflict = approaching & (disc > 0.0) & (t_c < dt)
+        np.fill_diagonal(approaching, False)
+        # Contact time: smallest t >= 0 with |d + w t| = comb.
+        disc = np.maximum(dw * dw - ww * gap2, 0.0)
+        t_c = np.where(apart, (-dw - np.sqrt(disc)) / np.where(ww > 0.0, ww, 1.0), 0.0)
+        conflict = approaching & (t_c < dt)
         if not conflict.any():
             return v
         bad = conflict.any(axis=1)
-        if it == iterations:
+        if it < iterations:
+            f = np.where(conflict, np.clip(t_c / dt, 0.0, 1.0), 1.0).min(axis=1)
+            s = s * np.where(bad, f * (1.0 - 1e-6), 1.0)
+        else:
             s[bad] = 0.0
-            return vel * s[:, None]
-        f = np.where(conflict, np.clip(t_c / dt, 0.0, 1.0) * (1.0 - 1e-6), 1.0).min(axis=1)
-        s = s * np.where(bad, f, 1.0)
     return vel * s[:, None]
 
 
