@@ -81,3 +81,30 @@ class NonDeterministic(Planner):
 def test_checker_catches_nondeterminism():
     with pytest.raises(PlannerCheckError, match="deterministic"):
         check_planner(NonDeterministic())
+
+
+def test_entry_point_group_registers_a_planner(tmp_path):
+    """A package that declares a ``navkit.planners`` entry point appears in the registry."""
+    pkg = tmp_path / "myplan"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text(
+        "from navkit.planners.straight import StraightLinePlanner\n"
+        "class Mine(StraightLinePlanner):\n    pass\n"
+    )
+    dist = tmp_path / "myplan-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: myplan\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[navkit.planners]\nmine = myplan:Mine\n")
+    code = (
+        "from navkit.registry import planner_ids, make_planner\n"
+        "from navkit.check import check_planner\n"
+        "assert 'mine' in planner_ids(), planner_ids()\n"
+        "check_planner('mine')\n"
+        "print(type(make_planner('mine')).__name__)\n"
+    )
+    import os
+
+    env = {**os.environ, "PYTHONPATH": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "Mine"
