@@ -40,6 +40,25 @@ def bench_step(family: str, costmap: bool, steps: int, seeds: int) -> list[float
     return out
 
 
+def bench_multi(family: str, steps: int, seeds: int, costmap: bool) -> list[float]:
+    """One control step of a multi-robot scene: every robot observes (laser, optionally the
+    costmap), all robots step, agents move."""
+    out: list[float] = []
+    for seed in range(seeds):
+        sc = make_scenario(family, seed)
+        sim = Simulation(sc, seed=seed)
+        n = len(sim.robots)
+        for k in range(steps):
+            t0 = time.perf_counter()
+            for i in range(n):
+                sim.observe(i, costmap=costmap)
+            sim.step([(0.3, 0.0)] * n)
+            out.append(time.perf_counter() - t0)
+            if k % 50 == 49:
+                sim.reset(seed)
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
@@ -52,6 +71,18 @@ def main() -> None:
             s = bench_step(fam, cm, args.steps, args.seeds)
             label = f"{fam} step + laser" + (" + costmap" if cm else "")
             print(f"{label:<36} {_stats(s)}  -> {1.0 / np.median(s):8.0f} steps/s")
+    for cm in (False, True):
+        s = bench_multi("agents8", args.steps // 4, args.seeds, cm)
+        label = "agents8 (8 robots) step + laser" + (" + costmap" if cm else "")
+        print(f"{label:<36} {_stats(s)}")
+    try:
+        import navkit.crowds.orca  # noqa: F401
+        import navkit.crowds.social_force  # noqa: F401
+    except ImportError as e:  # the crowd models are optional until they land
+        print(f"dyn4x4 skipped: {e}")
+    else:
+        s = bench_multi("dyn4x4", args.steps // 2, args.seeds, True)
+        print(f"{'dyn4x4 step + laser + costmap':<36} {_stats(s)}")
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ Units: positions and radii [m], velocities [m/s], times [s].
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -54,7 +54,7 @@ from navkit.geometry import FloatArray, rect_corners
 RVO_EPSILON = 1e-5
 """RVO2's tolerance for parallel lines and the 'already covered' test."""
 
-Line = tuple[float, float, float, float]
+Line = Sequence[float]
 """An ORCA half-plane ``(point_x, point_y, dir_x, dir_y)``: velocities on the left of the
 directed line through ``point`` [m/s] along the unit ``dir`` are permitted."""
 
@@ -90,9 +90,10 @@ class OrcaParams:
     obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it."""
     contact_guard: bool = True
     """After ORCA, shorten the steps of agents that would still touch another agent within
-    the step (only possible where linearProgram3 had to violate a half-plane: a feasible
-    ORCA velocity is collision-free for ``time_horizon`` >= ``dt``). Not part of RVO2; it
-    makes agent-agent overlaps impossible in dense jams. ``False``: plain RVO2 behaviour."""
+    the step (possible only where linearProgram3 had to violate a half-plane, or between
+    agents that are not each other's neighbours: feasible ORCA velocities are collision-free
+    for ``time_horizon`` >= ``dt``). Not part of RVO2; it makes agent-agent overlaps
+    impossible in dense jams. ``False``: plain RVO2 behaviour."""
 
     def __post_init__(self) -> None:
         require(self.neighbor_dist > 0, "neighbor_dist", f"must be > 0, got {self.neighbor_dist}")
@@ -450,12 +451,13 @@ def _pair_lines(
     inv_dt: float,
     tiebreak: FloatArray,
 ) -> FloatArray:
-    """Vectorised agent-agent ORCA lines (RVO2's agent part) for pairs ``(..., 2)``:
-    ``rel`` = other - self position [m], ``relv`` = self - other velocity [m/s], ``comb``
-    combined radius [m], ``vel`` own velocity, ``share`` the agent's share of the
-    avoidance (0.5 reciprocal, 1 for non-reciprocating robots). ``tiebreak`` (``(..., 2)``
-    unit vectors, antisymmetric between the two agents of a pair) orients the push of two
-    agents at the same position with the same velocity. Returns ``(..., 4)`` lines."""
+    """Vectorised agent-agent ORCA lines (RVO2's agent part) for pairs: ``rel`` = other -
+    self position ``(..., 2)`` [m], ``relv`` = self - other velocity ``(..., 2)`` [m/s],
+    ``comb`` combined radius ``(...)`` [m], ``vel`` own velocity (broadcastable to
+    ``(..., 2)``), ``share`` the agent's share of the avoidance (0.5 reciprocal, 1 for
+    non-reciprocating robots). ``tiebreak`` (``(...)``, +-1, antisymmetric between the two
+    agents of a pair) sets the x direction in which two agents at the same position with
+    the same velocity push apart. Returns ``(..., 4)`` lines."""
     rx, ry = rel[..., 0], rel[..., 1]
     vrx, vry = relv[..., 0], relv[..., 1]
     dist_sq = rx * rx + ry * ry
@@ -469,26 +471,23 @@ def _pair_lines(
     cut = coll | ((dot1 < 0.0) & (dot1 * dot1 > comb_sq * w_sq))
     wl = np.sqrt(w_sq)
     zero = wl <= 1e-12
-    wl_safe = np.where(zero, 1.0, wl)
-    uwx = np.where(zero, -tiebreak[..., 0], wx / wl_safe)
-    uwy = np.where(zero, -tiebreak[..., 1], wy / wl_safe)
+    inv_wl = 1.0 / np.where(zero, 1.0, wl)
+    uwx = np.where(zero, -tiebreak, wx * inv_wl)
+    uwy = np.where(zero, 0.0, wy * inv_wl)
     cs = comb * inv_h - wl
-    # legs (only meaningful where not cut)
-    d_safe = np.where(coll, 1.0, dist_sq)
+    # Legs (used only where not cut, so the collision pairs get harmless values).
+    inv_d = 1.0 / np.where(coll, 1.0, dist_sq)
     leg = np.sqrt(np.where(coll, 0.0, dist_sq - comb_sq))
     left = rx * wy - ry * wx > 0.0
-    ldx = np.where(left, rx * leg - ry * comb, -(rx * leg + ry * comb)) / d_safe
-    ldy = np.where(left, rx * comb + ry * leg, -(-rx * comb + ry * leg)) / d_safe
+    rl, rc, cl, cc = rx * leg, ry * comb, rx * comb, ry * leg
+    ldx = np.where(left, rl - rc, -(rl + rc)) * inv_d
+    ldy = np.where(left, cl + cc, cl - cc) * inv_d
     dot2 = vrx * ldx + vry * ldy
-    dx = np.where(cut, uwy, ldx)
-    dy = np.where(cut, -uwx, ldy)
-    ux = np.where(cut, cs * uwx, dot2 * ldx - vrx)
-    uy = np.where(cut, cs * uwy, dot2 * ldy - vry)
     out = np.empty((*rx.shape, 4))
-    out[..., 0] = vel[..., 0] + share * ux
-    out[..., 1] = vel[..., 1] + share * uy
-    out[..., 2] = dx
-    out[..., 3] = dy
+    out[..., 2] = np.where(cut, uwy, ldx)
+    out[..., 3] = np.where(cut, -uwx, ldy)
+    out[..., 0] = vel[..., 0] + share * np.where(cut, cs * uwx, dot2 * ldx - vrx)
+    out[..., 1] = vel[..., 1] + share * np.where(cut, cs * uwy, dot2 * ldy - vry)
     return out
 
 
@@ -497,41 +496,47 @@ def _contact_guard(
 ) -> FloatArray:
     """Scale velocities down so that no two agents come into contact during the step.
 
-    For every pair that is apart now and would touch within ``dt`` [s] moving with ``vel``
-    [m/s], both velocities are scaled by the fraction of the step until contact. After
-    ``iterations`` such rounds, agents still in conflict stop, round after round, until no
-    conflict is left (two agents that are apart and both stand still cannot touch, and each
-    round stops at least one more agent, so this ends contact-free). Pairs that already
-    overlap may not approach further. Scaling keeps every obstacle half-plane satisfied
-    (they all contain the zero velocity)."""
-    n = len(pos)
-    d = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
+    A pair conflicts if, moving with ``vel`` [m/s], the two discs touch within ``dt`` [s]
+    (or, if they already overlap, approach each other). Both velocities of a conflicting
+    pair are scaled by the fraction of the step until contact. After ``iterations`` such
+    rounds, agents still in conflict stop, round after round, until no conflict is left
+    (two agents that are apart and both stand still cannot touch, and each round stops at
+    least one more agent, so this ends contact-free). Scaling keeps every obstacle
+    half-plane satisfied (they all contain the zero velocity)."""
+    x, y = pos[:, 0], pos[:, 1]
+    dx = x[None, :] - x[:, None]
+    dy = y[None, :] - y[:, None]
     comb = rad[:, None] + rad[None, :]
-    dd = (d**2).sum(-1)
-    gap2 = dd - comb**2
+    gap2 = dx * dx + dy * dy - comb * comb
     apart = gap2 > 0.0
-    np.fill_diagonal(apart, False)
-    s = np.ones(n)
+    vx, vy = vel[:, 0], vel[:, 1]
+    s: FloatArray | None = None
+    n = len(pos)
     for it in range(iterations + n + 1):
-        v = vel * s[:, None]
-        w = v[None, :, :] - v[:, None, :]  # velocity of j relative to i
-        ww = (w**2).sum(-1)
-        dw = (d * w).sum(-1)
-        approaching = dw < 0.0
-        np.fill_diagonal(approaching, False)
-        # Contact time: smallest t >= 0 with |d + w t| = comb.
-        disc = np.maximum(dw * dw - ww * gap2, 0.0)
-        t_c = np.where(apart, (-dw - np.sqrt(disc)) / np.where(ww > 0.0, ww, 1.0), 0.0)
-        conflict = approaching & (t_c < dt)
+        wx = vx[None, :] - vx[:, None]
+        wy = vy[None, :] - vy[:, None]
+        ww = wx * wx + wy * wy
+        dw = dx * wx + dy * wy  # self pairs: 0, never a conflict
+        inv_ww = 1.0 / np.maximum(ww, 1e-300)
+        t = np.clip(-dw * inv_ww, 0.0, dt)
+        closest = gap2 + t * (2.0 * dw + ww * t)  # min over [0, dt] of |d + w t|^2 - comb^2
+        conflict = np.where(apart, closest < 0.0, dw < 0.0)
         if not conflict.any():
-            return v
+            break
         bad = conflict.any(axis=1)
+        if s is None:
+            s = np.ones(n)
         if it < iterations:
+            disc = np.maximum(dw * dw - ww * gap2, 0.0)
+            t_c = np.where(apart, (-dw - np.sqrt(disc)) * inv_ww, 0.0)
             f = np.where(conflict, np.clip(t_c / dt, 0.0, 1.0), 1.0).min(axis=1)
             s = s * np.where(bad, f * (1.0 - 1e-6), 1.0)
         else:
             s[bad] = 0.0
-    return vel * s[:, None]
+        vx, vy = vel[:, 0] * s, vel[:, 1] * s
+    if s is None:
+        return vel
+    return np.stack((vx, vy), axis=1)
 
 
 class OrcaAgents(AgentGroup):
@@ -590,55 +595,42 @@ class OrcaAgents(AgentGroup):
         inv_to = 1.0 / prm.time_horizon_obst
         inv_dt = 1.0 / dt
 
-        # -- agent neighbours: nearest max_neighbors within neighbor_dist (vectorised) ----
-        rel_all = pos[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
-        d2 = rel_all[..., 0] ** 2 + rel_all[..., 1] ** 2
-        np.fill_diagonal(d2, np.inf)
-        k = min(prm.max_neighbors, n - 1)
-        blocks_rel = []
-        blocks_relv = []
-        blocks_comb = []
-        blocks_share = []
-        blocks_tb = []
-        blocks_ok = []
-        if k > 0:
-            nb = np.argsort(d2, axis=1, kind="stable")[:, :k]  # (n, k)
-            rows = np.arange(n)[:, None]
-            blocks_ok.append(d2[rows, nb] < prm.neighbor_dist**2)
-            blocks_rel.append(rel_all[rows, nb])
-            blocks_relv.append(vel[:, None, :] - vel[nb])
-            blocks_comb.append(rad[:, None] + rad[nb] + 2.0 * prm.safety_margin)
-            blocks_share.append(np.full((n, k), 0.5))
-            sgn = np.where(nb > rows, 1.0, -1.0)
-            blocks_tb.append(np.stack((sgn, np.zeros_like(sgn)), axis=-1))
+        # -- agent and robot neighbours (vectorised) -------------------------------------
         oth = ctx.others
         m = len(oth.radii) if prm.react_to_others else 0
         if m:
-            opos = np.asarray(oth.positions, dtype=float).reshape(m, 2)
-            ovel = np.asarray(oth.velocities, dtype=float).reshape(m, 2)
-            orad = np.asarray(oth.radii, dtype=float).reshape(m)
-            rel_o = opos[None, :, :] - pos[:, None, :]
-            blocks_ok.append(
-                rel_o[..., 0] ** 2 + rel_o[..., 1] ** 2 < (prm.neighbor_dist + orad[None]) ** 2
-            )
-            blocks_rel.append(rel_o)
-            blocks_relv.append(vel[:, None, :] - ovel[None, :, :])
-            blocks_comb.append(rad[:, None] + orad[None, :] + 2.0 * prm.safety_margin)
-            blocks_share.append(np.ones((n, m)))
-            blocks_tb.append(np.broadcast_to(np.array([1.0, 0.0]), (n, m, 2)))
-        if blocks_ok:
-            ok = np.concatenate(blocks_ok, axis=1)
+            src_p = np.concatenate((pos, np.asarray(oth.positions, dtype=float).reshape(m, 2)))
+            src_v = np.concatenate((vel, np.asarray(oth.velocities, dtype=float).reshape(m, 2)))
+            src_r = np.concatenate((rad, np.asarray(oth.radii, dtype=float).reshape(m)))
+        else:
+            src_p, src_v, src_r = pos, vel, rad
+        rel_all = src_p[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
+        d2 = rel_all[..., 0] ** 2 + rel_all[..., 1] ** 2
+        d2[:, :n].flat[:: n + 1] = np.inf  # no self pairs
+        k = min(prm.max_neighbors, n - 1)
+        rows = np.arange(n)[:, None]
+        if k > 0:
+            # The nearest max_neighbors agents within neighbor_dist, then every robot
+            # within neighbor_dist of its disc.
+            nb = np.argsort(d2[:, :n], axis=1, kind="stable")[:, :k]
+            cols = np.concatenate((nb, np.broadcast_to(np.arange(n, n + m), (n, m))), axis=1)
+        else:
+            cols = np.broadcast_to(np.arange(n, n + m), (n, m))
+        n_pairs = cols.shape[1]
+        if n_pairs:
+            reach = prm.neighbor_dist + np.where(cols >= n, src_r[cols], 0.0)
+            ok = d2[rows, cols] < reach * reach
             pair = _pair_lines(
-                np.concatenate(blocks_rel, axis=1),
-                np.concatenate(blocks_relv, axis=1),
-                np.concatenate(blocks_comb, axis=1),
-                np.broadcast_to(vel[:, None, :], (n, ok.shape[1], 2)),
-                np.concatenate(blocks_share, axis=1),
+                rel_all[rows, cols],
+                vel[:, None, :] - src_v[cols],
+                rad[:, None] + src_r[cols] + 2.0 * prm.safety_margin,
+                vel[:, None, :],
+                np.where(cols >= n, 1.0, 0.5),
                 inv_tau,
                 inv_dt,
-                np.concatenate(blocks_tb, axis=1),
+                np.where(cols > rows, 1.0, -1.0),
             )
-            flat = [tuple(x) for x in pair[ok].tolist()]
+            flat = pair[ok].tolist()
             ends = np.cumsum(ok.sum(axis=1)).tolist()
         else:
             flat = []
@@ -711,7 +703,7 @@ class OrcaAgents(AgentGroup):
             new_v[i] = (rx, ry)
         self.infeasible_count += n_infeasible
         new_vel = np.array(new_v, dtype=float)
-        if prm.contact_guard and n_infeasible:
+        if prm.contact_guard:
             new_vel = _contact_guard(pos, new_vel, rad, dt)
         self.velocities = new_vel
         self.positions = pos + self.velocities * dt
