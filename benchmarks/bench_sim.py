@@ -75,11 +75,15 @@ def main() -> None:
         s = bench_multi("agents8", args.steps // 4, args.seeds, cm)
         label = "agents8 (8 robots) step + laser" + (" + costmap" if cm else "")
         print(f"{label:<36} {_stats(s)}")
-    try:
-        import navkit.crowds.orca  # noqa: F401
-        import navkit.crowds.social_force  # noqa: F401
-    except ImportError as e:  # the crowd models are optional until they land
-        print(f"dyn4x4 skipped: {e}")
+    import importlib.util
+
+    missing = [
+        m
+        for m in ("navkit.crowds.orca", "navkit.crowds.social_force")
+        if importlib.util.find_spec(m) is None
+    ]
+    if missing:  # the crowd models are a separate module set; say so rather than fail
+        print(f"dyn4x4 skipped: {missing} not installed")
     else:
         s = bench_multi("dyn4x4", args.steps // 2, args.seeds, True)
         print(f"{'dyn4x4 step + laser + costmap':<36} {_stats(s)}")
