@@ -154,6 +154,8 @@ class Simulation:
         self.time = 0.0
         self.steps = 0
         self._in_contact = [False] * len(self.robots)
+        self._table_step = -1
+        self._table: tuple[FloatArray, FloatArray] = (np.zeros((0, 5)), np.zeros((0, 2)))
 
     # -- observations --------------------------------------------------------------------
     def sensor_pose(self, i: int) -> tuple[float, float, float]:
@@ -162,9 +164,28 @@ class Simulation:
         off = self.robot_config.center_offset
         return s.x + off * math.cos(s.theta), s.y + off * math.sin(s.theta), s.theta
 
+    def _robot_table(self) -> tuple[FloatArray, FloatArray]:
+        """Footprint boxes ``(R, 5)`` and velocities ``(R, 2)`` [m/s] of all robots, computed
+        once per step (every robot's observation needs the others')."""
+        if self._table_step != self.steps:
+            boxes = np.array([r.footprint() for r in self.robots]).reshape(-1, 5)
+            vel = np.array(
+                [
+                    [r.state.v * math.cos(r.state.theta), r.state.v * math.sin(r.state.theta)]
+                    for r in self.robots
+                ]
+            )
+            self._table = (boxes, vel.reshape(-1, 2))
+            self._table_step = self.steps
+        return self._table
+
+    def _others(self, i: int) -> np.ndarray:
+        mask = np.array(self.active)
+        mask[i] = False
+        return mask
+
     def _other_robot_boxes(self, i: int) -> FloatArray:
-        boxes = [r.footprint() for j, r in enumerate(self.robots) if j != i and self.active[j]]
-        return np.array(boxes).reshape(-1, 5)
+        return self._robot_table()[0][self._others(i)]
 
     def scan(self, i: int) -> FloatArray:
         """Laser ranges [m] of robot ``i`` against obstacles, walls, agents and other robots."""
@@ -202,22 +223,15 @@ class Simulation:
         w = self.world
         pos, vel, rad, kinds = w.agent_discs()
         # Other robots are agents too (discs of their bounding radius, with velocity).
-        others = [j for j in range(len(self.robots)) if j != i and self.active[j]]
-        if others:
-            bx = np.array([self.robots[j].footprint()[:2] for j in others])
-            bv = np.array(
-                [
-                    [
-                        self.robots[j].state.v * math.cos(self.robots[j].state.theta),
-                        self.robots[j].state.v * math.sin(self.robots[j].state.theta),
-                    ]
-                    for j in others
-                ]
-            )
-            pos = np.concatenate((pos, bx))
-            vel = np.concatenate((vel, bv))
-            rad = np.concatenate((rad, np.full(len(others), self.robot_config.bounding_radius)))
-            kinds = kinds + ("robot",) * len(others)
+        if len(self.robots) > 1:
+            mask = self._others(i)
+            if mask.any():
+                boxes, bvel = self._robot_table()
+                pos = np.concatenate((pos, boxes[mask, :2]))
+                vel = np.concatenate((vel, bvel[mask]))
+                n_o = int(mask.sum())
+                rad = np.concatenate((rad, np.full(n_o, self.robot_config.bounding_radius)))
+                kinds = kinds + ("robot",) * n_o
         circles, rects = w.circles, w.rects
         if not oracle:
             rng = self.sensor.sensor_range
@@ -251,13 +265,15 @@ class Simulation:
     # -- stepping ------------------------------------------------------------------------
     def robots_as_agents(self) -> ExternalAgents:
         """Active robots as discs (bounding radius) with velocities, for reactive agents."""
-        act = [j for j in range(len(self.robots)) if self.active[j]]
-        if not act or not self.scenario.agents_see_robots:
+        if not any(self.active) or not self.scenario.agents_see_robots:
             return ExternalAgents()
-        st = [self.robots[j].state for j in act]
-        pos = np.array([self.robots[j].footprint()[:2] for j in act])
-        vel = np.array([[s.v * math.cos(s.theta), s.v * math.sin(s.theta)] for s in st])
-        return ExternalAgents(pos, vel, np.full(len(act), self.robot_config.bounding_radius))
+        boxes, vel = self._robot_table()
+        act = np.array(self.active)
+        return ExternalAgents(
+            boxes[act, :2].copy(),
+            vel[act].copy(),
+            np.full(int(act.sum()), self.robot_config.bounding_radius),
+        )
 
     def step(self, commands: list[tuple[float, float] | None]) -> StepReport:
         """Apply ``commands[i] = (v, delta)`` to each active robot (None for inactive
@@ -275,7 +291,7 @@ class Simulation:
         reached = [False] * n
         clearance = [math.inf] * n
         pos, _, rad, kinds = self.world.agent_discs()
-        boxes = [r.footprint() for r in self.robots]
+        boxes = self._robot_table()[0]
         w = self.world
         for i in range(n):
             if not self.active[i]:
@@ -291,9 +307,9 @@ class Simulation:
                     kind = "robot" if kinds[j] == "robot" else "pedestrian"
                 c = min(c, ca)
             if n > 1:
-                others = np.array([boxes[j] for j in range(n) if j != i and self.active[j]])
+                others = boxes[self._others(i)]
                 if len(others):
-                    cr = box_clearance(box, EMPTY_CIRCLES, others.reshape(-1, 5), 0.0, 0.0, False)
+                    cr = box_clearance(box, EMPTY_CIRCLES, others, 0.0, 0.0, False)
                     if cr <= 0.0 and kind is None:
                         kind = "robot"
                     c = min(c, cr)

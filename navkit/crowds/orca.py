@@ -142,8 +142,7 @@ def _lp1(
     sq = math.sqrt(disc)
     t_left = -dot - sq
     t_right = -dot + sq
-    for i in range(k):
-        qx, qy, ex, ey = lines[i]
+    for qx, qy, ex, ey in lines[:k]:
         denom = dx * ey - dy * ex
         numer = ex * (py - qy) - ey * (px - qx)
         if -RVO_EPSILON <= denom <= RVO_EPSILON:  # (almost) parallel
@@ -184,8 +183,7 @@ def _lp2(
             rx, ry = optx * s, opty * s
         else:
             rx, ry = optx, opty
-    for i in range(len(lines)):
-        px, py, dx, dy = lines[i]
+    for i, (px, py, dx, dy) in enumerate(lines):
         if dx * (py - ry) - dy * (px - rx) > 0.0:
             res = _lp1(lines, i, radius, optx, opty, direction_opt)
             if res is None:
