@@ -146,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     for module, hook in (
         ("navkit.evaluation.compare_cli", "add_compare_parser"),
-        ("navkit.learned.train_cli", "add_train_parser"),
+        ("navkit.train_cli", "add_train_parser"),
     ):
         if importlib.util.find_spec(module) is not None:
             getattr(importlib.import_module(module), hook)(sub)

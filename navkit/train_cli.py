@@ -1,0 +1,56 @@
+"""``navkit train pathrl|ppo|sac|psd``: the training entry point.
+
+PathRL (SAC over Bézier paths) trains with :func:`navkit.learned.train.train`; the velocity
+baselines with :func:`navkit.learned.velocity_train.train`. Both resume from the checkpoint
+in ``--out`` when one exists, write TensorBoard logs there and evaluate on held-out seeds.
+torch and stable-baselines3 are imported only when training actually starts.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+ALGOS = ("pathrl", "ppo", "sac", "psd")
+
+
+def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
+    p: argparse.ArgumentParser = subparsers.add_parser(
+        "train", help="train a policy (pathrl, ppo, sac, psd)"
+    )
+    p.add_argument("algo", choices=ALGOS)
+    p.add_argument(
+        "--config",
+        default=None,
+        help="YAML file or bundled config name (e.g. quick, sensor_frames, no_straight, speed_0.2)",
+    )
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default=None, help="output folder (default runs/<algo>)")
+    p.add_argument("--steps", type=int, default=None, help="override the total env steps")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument(
+        "--no-resume",
+        action="store_true",
+        help="start from scratch even if --out holds a checkpoint",
+    )
+    p.set_defaults(func=run_train)
+    return p
+
+
+def run_train(args: argparse.Namespace) -> int:
+    if args.algo != "pathrl":
+        from navkit.learned.velocity_train import run_velocity_train
+
+        return run_velocity_train(args)
+    import dataclasses
+
+    from navkit.learned.train import load_config, train
+
+    cfg = load_config(args.config)
+    if args.steps:
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_env_steps=args.steps))
+    if args.no_progress:
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, progress_bar=False))
+    path = train(cfg, seed=args.seed, out_dir=args.out or "runs/pathrl", resume=not args.no_resume)
+    print(f"trained pathrl -> {path}")
+    return 0
