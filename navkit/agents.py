@@ -19,8 +19,9 @@ from __future__ import annotations
 
 import importlib
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
 
@@ -103,8 +104,8 @@ class AgentGroup(ABC):
 
     # -- shared route logic ------------------------------------------------------------
     def preferred_velocities(self) -> FloatArray:
-        """Velocity [m/s] toward each agent's current goal at its preferred speed; slows to
-        arrive exactly and is zero once an agent has stopped at its final goal."""
+        """Velocity [m/s] toward each agent's current goal at its preferred speed (zero for an
+        agent standing on its goal). Models that must not overshoot cap it themselves."""
         d = self.goals - self.positions
         dist = np.hypot(d[:, 0], d[:, 1])
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -193,8 +194,15 @@ def register_agent_model(name: str, entry_point: str) -> None:
     AGENT_MODELS[name] = entry_point
 
 
-def make_agent_groups(specs: list[AgentSpec], rng: np.random.Generator) -> list[AgentGroup]:
-    """One group per behaviour model in ``specs`` (order of first appearance)."""
+def make_agent_groups(
+    specs: list[AgentSpec],
+    rng: np.random.Generator,
+    params: Mapping[str, Mapping[str, Any]] | None = None,
+) -> list[AgentGroup]:
+    """One group per behaviour model in ``specs`` (order of first appearance).
+
+    ``params[model]``, if given, is passed to that model's constructor as ``params=``
+    (e.g. ``{"orca": {"time_horizon": 3.0}}``); the model validates it."""
     by_model: dict[str, list[AgentSpec]] = {}
     for s in specs:
         by_model.setdefault(s.model, []).append(s)
@@ -206,5 +214,6 @@ def make_agent_groups(specs: list[AgentSpec], rng: np.random.Generator) -> list[
             )
         mod, _, cls = AGENT_MODELS[model].partition(":")
         group_cls = getattr(importlib.import_module(mod), cls)
-        groups.append(group_cls(group_specs, rng))
+        kw = {} if not params or model not in params else {"params": params[model]}
+        groups.append(group_cls(group_specs, rng, **kw))
     return groups

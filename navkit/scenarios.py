@@ -67,6 +67,8 @@ class Scenario:
     """Moving agents (pedestrians, non-controlled robots)."""
     agents_see_robots: bool = True
     """Whether reactive agents see (and avoid) the planner-driven robots."""
+    agent_params: dict[str, dict[str, Any]] = field(default_factory=dict, hash=False)
+    """Per behaviour model, options for it (e.g. ``orca: {time_horizon: 3.0}``)."""
     time_limit: float = 60.0
     """Episode timeout [s]."""
     goal_tolerance: float = 0.2
@@ -90,6 +92,14 @@ class Scenario:
                 r[2] > 0 and r[3] > 0,
                 f"rects[{i}]",
                 f"length and width must be positive, got {r[2]}, {r[3]}",
+            )
+        from navkit.agents import AGENT_MODELS
+
+        for model in self.agent_params:
+            require(
+                model in AGENT_MODELS,
+                f"agent_params.{model}",
+                f"unknown behaviour model; known models are {sorted(AGENT_MODELS)}",
             )
         circles = np.array(self.circles, dtype=float).reshape(-1, 3)
         rects = np.array(self.rects, dtype=float).reshape(-1, 5)

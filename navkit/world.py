@@ -54,7 +54,11 @@ class World:
         from navkit.scenarios import Scenario
 
         assert isinstance(scenario, Scenario)
-        groups = make_agent_groups(list(scenario.agents), rng) if scenario.agents else []
+        groups = (
+            make_agent_groups(list(scenario.agents), rng, scenario.agent_params)
+            if scenario.agents
+            else []
+        )
         return cls(
             scenario.arena[0],
             scenario.arena[1],

@@ -45,6 +45,7 @@ def test_valid_dict_builds():
         ({"time_limit": 0}, "time_limit"),
         ({"robot": {"max_speed": -1}}, "robot.max_speed"),
         ({"agents": [{"start": [4, 3]}]}, "agents[0].start"),
+        ({"agent_params": {"orcaa": {}}}, "agent_params.orcaa"),
     ],
 )
 def test_invalid_scenarios_name_the_field(patch, field):

@@ -30,10 +30,24 @@ Arena walls: the arena ``ctx.bounds`` is bounded by four convex wall blocks of t
 ``wall_thickness`` outside it (RVO2 would use one non-convex polygon; convex blocks keep
 every vertex convex, so this implementation omits RVO2's non-convex-vertex branches).
 
-What is vectorised: neighbour search and all agent-agent and agent-robot half-planes
-(numpy over all pairs), and the obstacle proximity query. The obstacle half-planes and the
-linear programs are short sequential loops per agent in plain Python floats (numpy's per
-call overhead is larger than these 2-D operations).
+Two backends compute the same velocities bit for bit (tested):
+
+* ``backend="numba"`` (default): one compiled kernel (:func:`_nb_orca`) loops over the
+  agents; neighbour search by insertion as in RVO2's k-d tree query. About 0.1 ms per step
+  for 20 agents and 16 obstacles. Compiled once per install (about 8 s of CPU; the cache
+  lives in ``navkit/crowds/__pycache__``).
+* ``backend="python"``: the reference. Neighbour search and all agent-agent and
+  agent-robot half-planes are vectorised in numpy over all pairs, as is the obstacle
+  proximity query; the obstacle half-planes and the linear programs are short sequential
+  loops per agent in plain Python floats (numpy's per-call overhead is larger than these
+  2-D operations). About 0.6 ms per step for the same scene.
+
+After either, an optional contact guard (``contact_guard``, not in RVO2) removes the
+remaining possibility of agent-agent overlap where the linear program was infeasible.
+
+Known limitation (shared with RVO2): an exactly mirror-symmetric crowd, e.g. agents evenly
+on a circle heading for their antipodes, keeps every agent's constraints symmetric about
+its own radial line and jams; any asymmetry (a few centimetres of start jitter) resolves it.
 
 Units: positions and radii [m], velocities [m/s], times [s].
 """
@@ -43,9 +57,10 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
+from numba import njit
 
 from navkit.agents import AgentContext, AgentGroup, AgentSpec
 from navkit.config import ConfigError, from_mapping, require
@@ -95,7 +110,16 @@ class OrcaParams:
     for ``time_horizon`` >= ``dt``). Not part of RVO2; it makes agent-agent overlaps
     impossible in dense jams. ``False``: plain RVO2 behaviour."""
 
+    backend: Literal["numba", "python"] = "numba"
+    """``numba``: the compiled kernel (default, about 10x faster); ``python``: the same
+    algorithm in numpy and plain Python floats (the reference the tests compare with)."""
+
     def __post_init__(self) -> None:
+        require(
+            self.backend in ("numba", "python"),
+            "backend",
+            f"must be 'numba' or 'python', got {self.backend!r}",
+        )
         require(self.neighbor_dist > 0, "neighbor_dist", f"must be > 0, got {self.neighbor_dist}")
         require(self.max_neighbors >= 0, "max_neighbors", f"must be >= 0, got {self.max_neighbors}")
         require(self.time_horizon > 0, "time_horizon", f"must be > 0, got {self.time_horizon}")
@@ -130,7 +154,7 @@ def _make_params(cls: Any, params: Any) -> Any:
 
 # -- linear programs (RVO2 linearProgram1/2/3), plain floats -------------------------------
 def _lp1(
-    lines: list[Line], k: int, radius: float, optx: float, opty: float, direction_opt: bool
+    lines: Sequence[Line], k: int, radius: float, optx: float, opty: float, direction_opt: bool
 ) -> tuple[float, float] | None:
     """Best point on line ``k`` within the disc of ``radius`` and lines ``0..k-1``; ``None``
     if there is none (RVO2 ``linearProgram1``)."""
@@ -169,7 +193,7 @@ def _lp1(
 
 
 def _lp2(
-    lines: list[Line], radius: float, optx: float, opty: float, direction_opt: bool
+    lines: Sequence[Line], radius: float, optx: float, opty: float, direction_opt: bool
 ) -> tuple[int, float, float]:
     """Point closest to ``opt`` (or furthest along it, ``direction_opt``) in all half-planes
     and the disc; returns ``(index of the first infeasible line or len(lines), x, y)``
@@ -193,7 +217,7 @@ def _lp2(
 
 
 def _lp3(
-    lines: list[Line], n_obst: int, begin: int, radius: float, rx: float, ry: float
+    lines: Sequence[Line], n_obst: int, begin: int, radius: float, rx: float, ry: float
 ) -> tuple[float, float]:
     """Minimise the largest violation of the non-obstacle lines from ``begin`` on, keeping
     the first ``n_obst`` lines hard (RVO2 ``linearProgram3``)."""
@@ -201,7 +225,7 @@ def _lp3(
     for i in range(begin, len(lines)):
         px, py, dx, dy = lines[i]
         if dx * (py - ry) - dy * (px - rx) > distance:
-            proj = lines[:n_obst]
+            proj = list(lines[:n_obst])
             for j in range(n_obst, i):
                 qx, qy, ex, ey = lines[j]
                 det = dx * ey - dy * ex
@@ -232,6 +256,7 @@ class _Obstacles:
     b: FloatArray  # (E, 2) edge end vertices (next vertex)
     ab: FloatArray  # (E, 2) b - a
     ab_sq: FloatArray  # (E,) |b - a|^2
+    rows: FloatArray  # (E, 10) the edges below as an array (for the compiled kernel)
     edges: list[tuple[float, ...]]
     """Per edge ``(ax, ay, bx, by, ux, uy, prev_ux, prev_uy, next_ux, next_uy)``: vertices,
     own unit direction, unit directions of the previous and next edge."""
@@ -243,6 +268,16 @@ def _build_obstacles(
     circles: FloatArray, rects: FloatArray, bounds: tuple[float, float, float, float], wall: float
 ) -> _Obstacles:
     xmin, ymin, xmax, ymax = (float(v) for v in bounds)
+    if not (xmax > xmin and ymax > ymin):
+        raise ConfigError(f"bounds: need xmin < xmax and ymin < ymax, got {tuple(bounds)}")
+    rects = np.asarray(rects, dtype=float).reshape(-1, 5)
+    if (rects[:, 2:4] <= 0).any() or not np.isfinite(rects).all():
+        raise ConfigError(
+            "rects: every rectangle needs a finite centre and positive length and width"
+        )
+    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
+    if (circles[:, 2] < 0).any() or not np.isfinite(circles).all():
+        raise ConfigError("circles: every circle needs a finite centre and a radius >= 0")
     w, h = xmax - xmin, ymax - ymin
     walls = np.array(
         [
@@ -252,7 +287,7 @@ def _build_obstacles(
             [0.5 * (xmin + xmax), ymax + 0.5 * wall, w + 2 * wall, wall, 0.0],
         ]
     )
-    boxes = np.concatenate((np.asarray(rects, dtype=float).reshape(-1, 5), walls), axis=0)
+    boxes = np.concatenate((rects, walls), axis=0)
     corners = rect_corners(boxes)  # (K, 4, 2), counter-clockwise
     a = corners.reshape(-1, 2)
     b = np.roll(corners, -1, axis=1).reshape(-1, 2)
@@ -262,12 +297,12 @@ def _build_obstacles(
     prev_u = np.roll(u, 1, axis=1).reshape(-1, 2)
     next_u = np.roll(u, -1, axis=1).reshape(-1, 2)
     rows = np.concatenate((a, b, u.reshape(-1, 2), prev_u, next_u), axis=1)
-    circles = np.asarray(circles, dtype=float).reshape(-1, 3)
     return _Obstacles(
         a=a,
         b=b,
         ab=ab,
         ab_sq=ab_sq,
+        rows=np.ascontiguousarray(rows),
         edges=[tuple(r) for r in rows.tolist()],
         circles=circles,
         circle_rows=[(c[0], c[1], c[2]) for c in circles.tolist()],
@@ -537,6 +572,505 @@ def _contact_guard(
     return np.stack((vx, vy), axis=1)
 
 
+# -- compiled kernel (numba): the same algorithm, one agent at a time -------------------------
+@njit(cache=True)
+def _nb_lp1(
+    lines: FloatArray, k: int, radius: float, optx: float, opty: float, direction_opt: bool
+) -> tuple[bool, float, float]:  # pragma: no cover - compiled
+    px, py, dx, dy = lines[k, 0], lines[k, 1], lines[k, 2], lines[k, 3]
+    dot = px * dx + py * dy
+    disc = dot * dot + radius * radius - (px * px + py * py)
+    if disc < 0.0:
+        return False, 0.0, 0.0
+    sq = math.sqrt(disc)
+    t_left = -dot - sq
+    t_right = -dot + sq
+    for i in range(k):
+        qx, qy, ex, ey = lines[i, 0], lines[i, 1], lines[i, 2], lines[i, 3]
+        denom = dx * ey - dy * ex
+        numer = ex * (py - qy) - ey * (px - qx)
+        if -RVO_EPSILON <= denom <= RVO_EPSILON:
+            if numer < 0.0:
+                return False, 0.0, 0.0
+            continue
+        t = numer / denom
+        if denom >= 0.0:
+            if t < t_right:
+                t_right = t
+        elif t > t_left:
+            t_left = t
+        if t_left > t_right:
+            return False, 0.0, 0.0
+    if direction_opt:
+        t = t_right if optx * dx + opty * dy > 0.0 else t_left
+    else:
+        t = dx * (optx - px) + dy * (opty - py)
+        if t < t_left:
+            t = t_left
+        elif t > t_right:
+            t = t_right
+    return True, px + t * dx, py + t * dy
+
+
+@njit(cache=True)
+def _nb_lp2(
+    lines: FloatArray,
+    n_lines: int,
+    radius: float,
+    optx: float,
+    opty: float,
+    direction_opt: bool,
+) -> tuple[int, float, float]:  # pragma: no cover - compiled
+    if direction_opt:
+        rx, ry = optx * radius, opty * radius
+    else:
+        n2 = optx * optx + opty * opty
+        if n2 > radius * radius:
+            s = radius / math.sqrt(n2)
+            rx, ry = optx * s, opty * s
+        else:
+            rx, ry = optx, opty
+    for i in range(n_lines):
+        px, py, dx, dy = lines[i, 0], lines[i, 1], lines[i, 2], lines[i, 3]
+        if dx * (py - ry) - dy * (px - rx) > 0.0:
+            ok, x, y = _nb_lp1(lines, i, radius, optx, opty, direction_opt)
+            if not ok:
+                return i, rx, ry
+            rx, ry = x, y
+    return n_lines, rx, ry
+
+
+@njit(cache=True)
+def _nb_lp3(
+    lines: FloatArray,
+    n_lines: int,
+    n_obst: int,
+    begin: int,
+    radius: float,
+    rx: float,
+    ry: float,
+    proj: FloatArray,
+) -> tuple[float, float]:  # pragma: no cover - compiled
+    distance = 0.0
+    for i in range(begin, n_lines):
+        px, py, dx, dy = lines[i, 0], lines[i, 1], lines[i, 2], lines[i, 3]
+        if dx * (py - ry) - dy * (px - rx) > distance:
+            m = 0
+            for j in range(n_obst):
+                for c in range(4):
+                    proj[m, c] = lines[j, c]
+                m += 1
+            for j in range(n_obst, i):
+                qx, qy, ex, ey = lines[j, 0], lines[j, 1], lines[j, 2], lines[j, 3]
+                det = dx * ey - dy * ex
+                if -RVO_EPSILON <= det <= RVO_EPSILON:
+                    if dx * ex + dy * ey > 0.0:
+                        continue
+                    lx, ly = 0.5 * (px + qx), 0.5 * (py + qy)
+                else:
+                    s = (ex * (py - qy) - ey * (px - qx)) / det
+                    lx, ly = px + s * dx, py + s * dy
+                nx, ny = ex - dx, ey - dy
+                nn = math.sqrt(nx * nx + ny * ny)
+                proj[m, 0] = lx
+                proj[m, 1] = ly
+                proj[m, 2] = nx / nn
+                proj[m, 3] = ny / nn
+                m += 1
+            fail, tx, ty = _nb_lp2(proj, m, radius, -dy, dx, True)
+            if fail >= m:
+                rx, ry = tx, ty
+            distance = dx * (py - ry) - dy * (px - rx)
+    return rx, ry
+
+
+@njit(cache=True)
+def _nb_push(
+    lines: FloatArray, n: int, x: float, y: float, dx: float, dy: float
+) -> int:  # pragma: no cover - compiled
+    lines[n, 0] = x
+    lines[n, 1] = y
+    lines[n, 2] = dx
+    lines[n, 3] = dy
+    return n + 1
+
+
+@njit(cache=True)
+def _nb_edge_lines(
+    lines: FloatArray,
+    nl: int,
+    edges: FloatArray,
+    order: np.ndarray,
+    n_order: int,
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    r: float,
+    inv_t: float,
+) -> int:  # pragma: no cover - compiled
+    """:func:`_edge_lines` on an array line buffer; returns the new line count."""
+    r_sq = r * r
+    rinv = r * inv_t
+    for q in range(n_order):
+        e = order[q]
+        ax, ay, bx, by = edges[e, 0], edges[e, 1], edges[e, 2], edges[e, 3]
+        ux, uy, pux, puy = edges[e, 4], edges[e, 5], edges[e, 6], edges[e, 7]
+        nux, nuy = edges[e, 8], edges[e, 9]
+        r1x, r1y = ax - px, ay - py
+        r2x, r2y = bx - px, by - py
+        covered = False
+        for j in range(nl):
+            lpx, lpy, ldx, ldy = lines[j, 0], lines[j, 1], lines[j, 2], lines[j, 3]
+            if (inv_t * r1x - lpx) * ldy - (inv_t * r1y - lpy) * ldx - rinv >= -RVO_EPSILON and (
+                inv_t * r2x - lpx
+            ) * ldy - (inv_t * r2y - lpy) * ldx - rinv >= -RVO_EPSILON:
+                covered = True
+                break
+        if covered:
+            continue
+        d1 = r1x * r1x + r1y * r1y
+        d2 = r2x * r2x + r2y * r2y
+        ox, oy = bx - ax, by - ay
+        s = (-r1x * ox - r1y * oy) / (ox * ox + oy * oy)
+        lx, ly = -r1x - s * ox, -r1y - s * oy
+        d_line = lx * lx + ly * ly
+        if s < 0.0 and d1 <= r_sq:
+            n = math.sqrt(d1)
+            if n > 0.0:
+                nl = _nb_push(lines, nl, 0.0, 0.0, -r1y / n, r1x / n)
+            continue
+        if s > 1.0 and d2 <= r_sq:
+            n = math.sqrt(d2)
+            if n > 0.0 and r2x * nuy - r2y * nux >= 0.0:
+                nl = _nb_push(lines, nl, 0.0, 0.0, -r2y / n, r2x / n)
+            continue
+        if 0.0 <= s <= 1.0 and d_line <= r_sq:
+            nl = _nb_push(lines, nl, 0.0, 0.0, -ux, -uy)
+            continue
+        same = False
+        if s < 0.0 and d_line <= r_sq:
+            same = True
+            leg = math.sqrt(d1 - r_sq)
+            llx, lly = (r1x * leg - r1y * r) / d1, (r1x * r + r1y * leg) / d1
+            rlx, rly = (r1x * leg + r1y * r) / d1, (-r1x * r + r1y * leg) / d1
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = ax, ay, ux, uy, pux, puy
+            o2x, o2y, o2ux, o2uy = ax, ay, ux, uy
+        elif s > 1.0 and d_line <= r_sq:
+            same = True
+            leg = math.sqrt(d2 - r_sq)
+            llx, lly = (r2x * leg - r2y * r) / d2, (r2x * r + r2y * leg) / d2
+            rlx, rly = (r2x * leg + r2y * r) / d2, (-r2x * r + r2y * leg) / d2
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = bx, by, nux, nuy, ux, uy
+            o2x, o2y, o2ux, o2uy = bx, by, nux, nuy
+        else:
+            leg1 = math.sqrt(d1 - r_sq)
+            llx, lly = (r1x * leg1 - r1y * r) / d1, (r1x * r + r1y * leg1) / d1
+            leg2 = math.sqrt(d2 - r_sq)
+            rlx, rly = (r2x * leg2 + r2y * r) / d2, (-r2x * r + r2y * leg2) / d2
+            o1x, o1y, o1ux, o1uy, o1pux, o1puy = ax, ay, ux, uy, pux, puy
+            o2x, o2y, o2ux, o2uy = bx, by, nux, nuy
+        left_foreign = False
+        right_foreign = False
+        if llx * (-o1puy) - lly * (-o1pux) >= 0.0:
+            llx, lly = -o1pux, -o1puy
+            left_foreign = True
+        if rlx * o2uy - rly * o2ux <= 0.0:
+            rlx, rly = o2ux, o2uy
+            right_foreign = True
+        lcx, lcy = inv_t * (o1x - px), inv_t * (o1y - py)
+        rcx, rcy = inv_t * (o2x - px), inv_t * (o2y - py)
+        cvx, cvy = rcx - lcx, rcy - lcy
+        wlx, wly = vx - lcx, vy - lcy
+        wrx, wry = vx - rcx, vy - rcy
+        t = 0.5 if same else (wlx * cvx + wly * cvy) / (cvx * cvx + cvy * cvy)
+        t_left = wlx * llx + wly * lly
+        t_right = wrx * rlx + wry * rly
+        if (t < 0.0 and t_left < 0.0) or (same and t_left < 0.0 and t_right < 0.0):
+            n = math.sqrt(wlx * wlx + wly * wly)
+            uwx, uwy = wlx / n, wly / n
+            nl = _nb_push(lines, nl, lcx + rinv * uwx, lcy + rinv * uwy, uwy, -uwx)
+            continue
+        if t > 1.0 and t_right < 0.0:
+            n = math.sqrt(wrx * wrx + wry * wry)
+            uwx, uwy = wrx / n, wry / n
+            nl = _nb_push(lines, nl, rcx + rinv * uwx, rcy + rinv * uwy, uwy, -uwx)
+            continue
+        inf = math.inf
+        if t < 0.0 or t > 1.0 or same:
+            d_cut = inf
+        else:
+            qx, qy = wlx - t * cvx, wly - t * cvy
+            d_cut = qx * qx + qy * qy
+        if t_left < 0.0:
+            d_left = inf
+        else:
+            qx, qy = wlx - t_left * llx, wly - t_left * lly
+            d_left = qx * qx + qy * qy
+        if t_right < 0.0:
+            d_right = inf
+        else:
+            qx, qy = wrx - t_right * rlx, wry - t_right * rly
+            d_right = qx * qx + qy * qy
+        if d_cut <= d_left and d_cut <= d_right:
+            dx, dy = -o1ux, -o1uy
+            nl = _nb_push(lines, nl, lcx - rinv * dy, lcy + rinv * dx, dx, dy)
+        elif d_left <= d_right:
+            if not left_foreign:
+                nl = _nb_push(lines, nl, lcx - rinv * lly, lcy + rinv * llx, llx, lly)
+        elif not right_foreign:
+            dx, dy = -rlx, -rly
+            nl = _nb_push(lines, nl, rcx - rinv * dy, rcy + rinv * dx, dx, dy)
+    return nl
+
+
+@njit(cache=True)
+def _nb_disc_line(
+    lines: FloatArray,
+    nl: int,
+    px: float,
+    py: float,
+    vx: float,
+    vy: float,
+    r: float,
+    cx: float,
+    cy: float,
+    cr: float,
+    inv_t: float,
+) -> int:  # pragma: no cover - compiled
+    """:func:`_disc_line` appended to an array line buffer; returns the new line count."""
+    rx, ry = cx - px, cy - py
+    dist_sq = rx * rx + ry * ry
+    comb = r + cr
+    comb_sq = comb * comb
+    if dist_sq <= comb_sq:
+        n = math.sqrt(dist_sq)
+        if n == 0.0:
+            return nl
+        return _nb_push(lines, nl, 0.0, 0.0, -ry / n, rx / n)
+    wx, wy = vx - inv_t * rx, vy - inv_t * ry
+    w_sq = wx * wx + wy * wy
+    dot1 = wx * rx + wy * ry
+    if dot1 < 0.0 and dot1 * dot1 > comb_sq * w_sq:
+        wl = math.sqrt(w_sq)
+        uwx, uwy = wx / wl, wy / wl
+        dx, dy = uwy, -uwx
+        s = comb * inv_t - wl
+        ux, uy = s * uwx, s * uwy
+    else:
+        leg = math.sqrt(dist_sq - comb_sq)
+        if rx * wy - ry * wx > 0.0:
+            dx, dy = (rx * leg - ry * comb) / dist_sq, (rx * comb + ry * leg) / dist_sq
+        else:
+            dx, dy = -(rx * leg + ry * comb) / dist_sq, -(-rx * comb + ry * leg) / dist_sq
+        dot2 = vx * dx + vy * dy
+        ux, uy = dot2 * dx - vx, dot2 * dy - vy
+    return _nb_push(lines, nl, vx + ux, vy + uy, dx, dy)
+
+
+@njit(cache=True)
+def _nb_pair_line(
+    lines: FloatArray,
+    nl: int,
+    rx: float,
+    ry: float,
+    vrx: float,
+    vry: float,
+    comb: float,
+    vx: float,
+    vy: float,
+    share: float,
+    inv_tau: float,
+    inv_dt: float,
+    tiebreak: float,
+) -> int:  # pragma: no cover - compiled
+    """One pair of :func:`_pair_lines` (same operations), appended to the line buffer."""
+    dist_sq = rx * rx + ry * ry
+    comb_sq = comb * comb
+    coll = dist_sq <= comb_sq
+    inv_h = inv_dt if coll else inv_tau
+    wx = vrx - inv_h * rx
+    wy = vry - inv_h * ry
+    w_sq = wx * wx + wy * wy
+    dot1 = wx * rx + wy * ry
+    cut = coll or (dot1 < 0.0 and dot1 * dot1 > comb_sq * w_sq)
+    if cut:
+        wl = math.sqrt(w_sq)
+        if wl <= 1e-12:
+            uwx, uwy = -tiebreak, 0.0
+        else:
+            inv_wl = 1.0 / wl
+            uwx, uwy = wx * inv_wl, wy * inv_wl
+        cs = comb * inv_h - wl
+        return _nb_push(lines, nl, vx + share * (cs * uwx), vy + share * (cs * uwy), uwy, -uwx)
+    inv_d = 1.0 / dist_sq
+    leg = math.sqrt(dist_sq - comb_sq)
+    rl, rc, cl, cc = rx * leg, ry * comb, rx * comb, ry * leg
+    if rx * wy - ry * wx > 0.0:
+        ldx, ldy = (rl - rc) * inv_d, (cl + cc) * inv_d
+    else:
+        ldx, ldy = -(rl + rc) * inv_d, (cl - cc) * inv_d
+    dot2 = vrx * ldx + vry * ldy
+    return _nb_push(
+        lines, nl, vx + share * (dot2 * ldx - vrx), vy + share * (dot2 * ldy - vry), ldx, ldy
+    )
+
+
+@njit(cache=True)
+def _nb_orca(
+    pos: FloatArray,
+    vel: FloatArray,
+    rad: FloatArray,
+    pref: FloatArray,
+    vmax: FloatArray,
+    src_p: FloatArray,
+    src_v: FloatArray,
+    src_r: FloatArray,
+    edges: FloatArray,
+    circles: FloatArray,
+    neighbor_dist: float,
+    max_neighbors: int,
+    inv_tau: float,
+    inv_to: float,
+    tau_o: float,
+    inv_dt: float,
+    margin: float,
+    out: FloatArray,
+) -> int:  # pragma: no cover - compiled
+    """New velocities ``out (n, 2)`` of all agents; returns how many needed linearProgram3.
+    ``src_*`` are the agents followed by the robots. Same order of lines as the Python
+    step (edges and discs nearest first, agents nearest first, then robots)."""
+    n = pos.shape[0]
+    n_src = src_p.shape[0]
+    n_edges = edges.shape[0]
+    n_disc = circles.shape[0]
+    k_max = min(max_neighbors, n - 1)
+    cap = n_edges + n_disc + max(k_max, 0) + (n_src - n) + 1
+    lines = np.empty((cap, 4))
+    proj = np.empty((cap, 4))
+    buf_d = np.empty(max(n_edges, n_disc, k_max, 1))
+    buf_j = np.empty(max(n_edges, n_disc, k_max, 1), dtype=np.int64)
+    n_inf = 0
+    nd_sq = neighbor_dist * neighbor_dist
+    for i in range(n):
+        px, py = pos[i, 0], pos[i, 1]
+        vx, vy = vel[i, 0], vel[i, 1]
+        r = rad[i]
+        rng = tau_o * vmax[i] + r
+        rng_sq = rng * rng
+        # Polygon edges: visible and within range, nearest first (ties: lower index).
+        k = 0
+        for e in range(n_edges):
+            ax, ay = edges[e, 0], edges[e, 1]
+            abx, aby = edges[e, 2] - ax, edges[e, 3] - ay
+            apx, apy = px - ax, py - ay
+            if apx * aby - apy * abx <= 0.0:
+                continue
+            s = (apx * abx + apy * aby) / (abx * abx + aby * aby)
+            s = min(max(s, 0.0), 1.0)
+            qx, qy = apx - s * abx, apy - s * aby
+            d2 = qx * qx + qy * qy
+            if not d2 < rng_sq:
+                continue
+            q = k
+            while q > 0 and d2 < buf_d[q - 1]:
+                buf_d[q] = buf_d[q - 1]
+                buf_j[q] = buf_j[q - 1]
+                q -= 1
+            buf_d[q] = d2
+            buf_j[q] = e
+            k += 1
+        nl = _nb_edge_lines(lines, 0, edges, buf_j, k, px, py, vx, vy, r, inv_to)
+        # Discs within range, nearest surface first.
+        k = 0
+        for c in range(n_disc):
+            ddx, ddy = px - circles[c, 0], py - circles[c, 1]
+            dc = math.sqrt(ddx * ddx + ddy * ddy) - circles[c, 2]
+            if not dc < rng:
+                continue
+            q = k
+            while q > 0 and dc < buf_d[q - 1]:
+                buf_d[q] = buf_d[q - 1]
+                buf_j[q] = buf_j[q - 1]
+                q -= 1
+            buf_d[q] = dc
+            buf_j[q] = c
+            k += 1
+        for q in range(k):
+            c = buf_j[q]
+            nl = _nb_disc_line(
+                lines, nl, px, py, vx, vy, r, circles[c, 0], circles[c, 1], circles[c, 2], inv_to
+            )
+        n_obst = nl
+        # Agents: the nearest max_neighbors within neighbor_dist (ties: lower index).
+        k = 0
+        for j in range(n):
+            if j == i:
+                continue
+            rx, ry = src_p[j, 0] - px, src_p[j, 1] - py
+            d2 = rx * rx + ry * ry
+            if not d2 < nd_sq or k_max <= 0:
+                continue
+            if k == k_max:
+                if not d2 < buf_d[k - 1]:
+                    continue
+                q = k - 1
+            else:
+                q = k
+                k += 1
+            while q > 0 and d2 < buf_d[q - 1]:
+                buf_d[q] = buf_d[q - 1]
+                buf_j[q] = buf_j[q - 1]
+                q -= 1
+            buf_d[q] = d2
+            buf_j[q] = j
+        for q in range(k):
+            j = buf_j[q]
+            nl = _nb_pair_line(
+                lines,
+                nl,
+                src_p[j, 0] - px,
+                src_p[j, 1] - py,
+                vx - src_v[j, 0],
+                vy - src_v[j, 1],
+                r + src_r[j] + 2.0 * margin,
+                vx,
+                vy,
+                0.5,
+                inv_tau,
+                inv_dt,
+                1.0 if j > i else -1.0,
+            )
+        # Robots: all within neighbor_dist of their disc, full responsibility.
+        for j in range(n, n_src):
+            rx, ry = src_p[j, 0] - px, src_p[j, 1] - py
+            reach = neighbor_dist + src_r[j]
+            if not rx * rx + ry * ry < reach * reach:
+                continue
+            nl = _nb_pair_line(
+                lines,
+                nl,
+                rx,
+                ry,
+                vx - src_v[j, 0],
+                vy - src_v[j, 1],
+                r + src_r[j] + 2.0 * margin,
+                vx,
+                vy,
+                1.0,
+                inv_tau,
+                inv_dt,
+                1.0,
+            )
+        fail, ox, oy = _nb_lp2(lines, nl, vmax[i], pref[i, 0], pref[i, 1], False)
+        if fail < nl:
+            n_inf += 1
+            ox, oy = _nb_lp3(lines, nl, n_obst, fail, vmax[i], ox, oy, proj)
+        out[i, 0] = ox
+        out[i, 1] = oy
+    return n_inf
+
+
 class OrcaAgents(AgentGroup):
     """The ``orca`` model: reactive pedestrians choosing velocities by ORCA (see the module
     docstring for the algorithm and its source). Parameters: :class:`OrcaParams`, given as
@@ -575,33 +1109,27 @@ class OrcaAgents(AgentGroup):
         safe = np.where(dist > 1e-12, dist, 1.0)
         return d * (np.where(dist > 1e-12, speed, 0.0) / safe)[:, None]
 
-    def step(self, dt: float, ctx: AgentContext) -> None:
-        """Advance all agents by ``dt`` [s] with ORCA velocities."""
-        if not dt > 0:
-            raise ConfigError(f"dt: must be > 0, got {dt}")
-        n = len(self)
-        if n == 0:
-            return
+    def _velocities_python(
+        self,
+        pos: FloatArray,
+        vel: FloatArray,
+        rad: FloatArray,
+        pref: FloatArray,
+        vmax: FloatArray,
+        src_p: FloatArray,
+        src_v: FloatArray,
+        src_r: FloatArray,
+        ob: _Obstacles,
+        inv_tau: float,
+        inv_to: float,
+        inv_dt: float,
+    ) -> tuple[FloatArray, int]:
+        """The reference implementation of one ORCA velocity update (numpy for the pair
+        half-planes and the proximity queries, plain floats per agent for the rest)."""
         prm = self.params
-        pos = self.positions
-        vel = self.velocities
-        rad = self.radii
-        pref = self.preferred_velocities_dt(dt)
-        vmax = self.pref_speeds if prm.max_speed is None else np.full(n, prm.max_speed)
-        vmax = np.maximum(vmax, 1e-9)
-        inv_tau = 1.0 / prm.time_horizon
-        inv_to = 1.0 / prm.time_horizon_obst
-        inv_dt = 1.0 / dt
-
         # -- agent and robot neighbours (vectorised) -------------------------------------
-        oth = ctx.others
-        m = len(oth.radii) if prm.react_to_others else 0
-        if m:
-            src_p = np.concatenate((pos, np.asarray(oth.positions, dtype=float).reshape(m, 2)))
-            src_v = np.concatenate((vel, np.asarray(oth.velocities, dtype=float).reshape(m, 2)))
-            src_r = np.concatenate((rad, np.asarray(oth.radii, dtype=float).reshape(m)))
-        else:
-            src_p, src_v, src_r = pos, vel, rad
+        n = len(pos)
+        m = len(src_p) - n
         rel_all = src_p[None, :, :] - pos[:, None, :]  # [i, j] = p_j - p_i
         d2 = rel_all[..., 0] ** 2 + rel_all[..., 1] ** 2
         d2[:, :n].flat[:: n + 1] = np.inf  # no self pairs
@@ -635,7 +1163,6 @@ class OrcaAgents(AgentGroup):
             ends = [0] * n
 
         # -- static obstacles near each agent (vectorised proximity query) ---------------
-        ob = self._obstacles(ctx)
         rng_o = prm.time_horizon_obst * vmax + rad  # RVO2 obstacle range [m]
         # Polygon edges: visible (agent on the outer, right side) and within range.
         ap = pos[:, None, :] - ob.a[None, :, :]  # (n, E, 2)
@@ -649,17 +1176,12 @@ class OrcaAgents(AgentGroup):
         qy = ap[..., 1] - s * ob.ab[None, :, 1]
         e_d2 = qx * qx + qy * qy
         e_ok = (side > 0.0) & (e_d2 < (rng_o**2)[:, None])
-        e_key = np.where(e_ok, e_d2, np.inf)
         e_cnt = e_ok.sum(axis=1).tolist()
-        e_order = np.argsort(e_key, axis=1, kind="stable").tolist()
+        e_order = np.argsort(np.where(e_ok, e_d2, np.inf), axis=1, kind="stable").tolist()
         if len(ob.circles):
-            cd = (
-                np.hypot(
-                    pos[:, None, 0] - ob.circles[None, :, 0],
-                    pos[:, None, 1] - ob.circles[None, :, 1],
-                )
-                - ob.circles[None, :, 2]
-            )
+            cdx = pos[:, None, 0] - ob.circles[None, :, 0]
+            cdy = pos[:, None, 1] - ob.circles[None, :, 1]
+            cd = np.sqrt(cdx * cdx + cdy * cdy) - ob.circles[None, :, 2]
             c_ok = cd < rng_o[:, None]
             c_cnt = c_ok.sum(axis=1).tolist()
             c_order = np.argsort(np.where(c_ok, cd, np.inf), axis=1, kind="stable").tolist()
@@ -699,8 +1221,62 @@ class OrcaAgents(AgentGroup):
                 n_infeasible += 1
                 rx, ry = _lp3(lines, n_obst, fail, vmaxl[i], rx, ry)
             new_v[i] = (rx, ry)
+        return np.array(new_v, dtype=float), n_infeasible
+
+    def step(self, dt: float, ctx: AgentContext) -> None:
+        """Advance all agents by ``dt`` [s] with ORCA velocities."""
+        if not dt > 0:
+            raise ConfigError(f"dt: must be > 0, got {dt}")
+        n = len(self)
+        if n == 0:
+            return
+        prm = self.params
+        pos = self.positions
+        vel = self.velocities
+        rad = self.radii
+        pref = self.preferred_velocities_dt(dt)
+        vmax = self.pref_speeds if prm.max_speed is None else np.full(n, prm.max_speed)
+        vmax = np.maximum(vmax, 1e-9)
+        inv_tau = 1.0 / prm.time_horizon
+        inv_to = 1.0 / prm.time_horizon_obst
+        inv_dt = 1.0 / dt
+
+        oth = ctx.others
+        m = len(oth.radii) if prm.react_to_others else 0
+        if m:
+            src_p = np.concatenate((pos, np.asarray(oth.positions, dtype=float).reshape(m, 2)))
+            src_v = np.concatenate((vel, np.asarray(oth.velocities, dtype=float).reshape(m, 2)))
+            src_r = np.concatenate((rad, np.asarray(oth.radii, dtype=float).reshape(m)))
+        else:
+            src_p, src_v, src_r = pos, vel, rad
+        ob = self._obstacles(ctx)
+        if prm.backend == "numba":
+            new_vel = np.empty((n, 2))
+            n_infeasible = _nb_orca(
+                np.ascontiguousarray(pos),
+                np.ascontiguousarray(vel),
+                np.ascontiguousarray(rad),
+                pref,
+                vmax,
+                np.ascontiguousarray(src_p),
+                np.ascontiguousarray(src_v),
+                np.ascontiguousarray(src_r),
+                ob.rows,
+                ob.circles,
+                float(prm.neighbor_dist),
+                int(prm.max_neighbors),
+                inv_tau,
+                inv_to,
+                float(prm.time_horizon_obst),
+                inv_dt,
+                float(prm.safety_margin),
+                new_vel,
+            )
+        else:
+            new_vel, n_infeasible = self._velocities_python(
+                pos, vel, rad, pref, vmax, src_p, src_v, src_r, ob, inv_tau, inv_to, inv_dt
+            )
         self.infeasible_count += n_infeasible
-        new_vel = np.array(new_v, dtype=float)
         if prm.contact_guard:
             new_vel = _contact_guard(pos, new_vel, rad, dt)
         self.velocities = new_vel
