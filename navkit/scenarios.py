@@ -16,6 +16,7 @@ Families (:func:`make_scenario`), each a pure function of ``(family, seed)``:
 ``ped6``        6 pedestrians (ORCA and social force), no static obstacles.
 ``agents8``     8 robots swapping across a circle (self-play), 4 static obstacles.
 ``long_routes`` 20 m x 20 m, a 12-16 m route, 8 obstacles, 25-35 wandering pedestrians.
+``long_routes_static`` the same routes and obstacles without pedestrians.
 ==============  =================================================================
 
 Random obstacles: half are placed near the start-goal segment (within 1.2 m of it) so they
@@ -209,6 +210,7 @@ FAMILIES: dict[str, str] = {
     "ped6": "6 crossing pedestrians (ORCA and social force), no static obstacles",
     "agents8": "8 robots swapping across a circle (self-play), 4 static obstacles",
     "long_routes": "20 m x 20 m, 12-16 m route, 8 obstacles, 25-35 wandering pedestrians",
+    "long_routes_static": "the long routes and obstacles without pedestrians",
 }
 
 
@@ -400,7 +402,9 @@ def make_scenario(
         )
     models = pedestrian_models or PEDESTRIAN_MODELS
     for attempt in range(1000):
-        rng = np.random.default_rng([seed, attempt, sum(map(ord, family))])
+        # The static long routes share their routes and obstacles with the crowded ones.
+        key = "long_routes" if family == "long_routes_static" else family
+        rng = np.random.default_rng([seed, attempt, sum(map(ord, key))])
         sc = _generate(family, seed, rng, models)
         if sc is None:
             continue
@@ -450,7 +454,7 @@ def _generate(
         circles, rects = _random_obstacles(rng, 4, w, h, keep, None)
         agents = []
         time_limit = 60.0
-    elif family == "long_routes":
+    elif family in ("long_routes", "long_routes_static"):
         w = h = 20.0
         start, goal = _sample_start_goal(rng, w, h, 12.0, 16.0, margin=2.0)
         keep = [np.array(start[:2]), np.array(goal[:2])]
@@ -462,6 +466,8 @@ def _generate(
         if len(agents) < n_ped:
             return None
         agents = [replace(a, on_arrival="new_goal") for a in agents]
+        if family == "long_routes_static":
+            agents = []
         time_limit = 120.0
         robots = (RobotSpec(start, goal),)
     else:  # pragma: no cover - guarded by make_scenario

@@ -99,7 +99,7 @@ def test_families_are_deterministic_and_valid(family):
     assert make_scenario(family, 8) != a
     for r in a.robots:
         d = np.hypot(r.goal[0] - r.start[0], r.goal[1] - r.start[1])
-        lo, hi = (12.0, 16.0) if family == "long_routes" else (4.0, 6.0)
+        lo, hi = (12.0, 16.0) if family.startswith("long_routes") else (4.0, 6.0)
         assert lo - 1e-9 <= d <= hi + 1e-9
 
 
@@ -136,3 +136,10 @@ def test_generated_starts_are_collision_free():
         sim = Simulation(sc)
         rep = sim.step([(0.0, 0.0)])
         assert rep.collision[0] is None
+
+
+def test_static_long_routes_share_routes_with_crowded_ones():
+    a = make_scenario("long_routes", 3)
+    b = make_scenario("long_routes_static", 3)
+    assert a.robots == b.robots and a.circles == b.circles and a.rects == b.rects
+    assert a.agents and not b.agents
