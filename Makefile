@@ -5,6 +5,8 @@ BIN     := $(VENV)/bin
 EPISODES ?= 1000
 WORKERS ?=
 EXECUTOR ?= local
+ADDRESS ?=
+EXTRAS  ?= dev
 
 .PHONY: install demo test test-all lint typecheck bench reports clean
 
@@ -13,7 +15,7 @@ $(BIN)/python:
 	$(BIN)/pip install -q --upgrade pip
 
 install: $(BIN)/python
-	$(BIN)/pip install -q -e ".[dev]"
+	$(BIN)/pip install -q -e ".[$(EXTRAS)]"
 
 # The main job on an embedded default: a short comparison on generated scenes.
 demo: install
@@ -24,7 +26,7 @@ test: install
 	$(BIN)/ruff check .
 	$(BIN)/ruff format --check .
 	$(BIN)/mypy
-	$(BIN)/pytest -q -n 2
+	$(BIN)/pytest -q -n 2 --dist loadgroup
 
 test-all: install
 	$(BIN)/pytest -q -n 2 -m "slow or not slow"
@@ -39,7 +41,7 @@ bench: install
 	$(BIN)/python benchmarks/run_all.py
 
 reports: install
-	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(WORKERS),--workers $(WORKERS),)
+	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(ADDRESS),--address $(ADDRESS),) $(if $(WORKERS),--workers $(WORKERS),)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache *.egg-info

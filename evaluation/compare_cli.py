@@ -4,12 +4,14 @@
 
     navkit compare --planners pathrl,teb:solver=ipopt,ppo \\
         [--scenarios static16,static24,dyn4x4,ped6,agents8] [--episodes N] \\
-        [--follower pure_pursuit|mpc] [--workers N] [--out DIR] [--seed S]
+        [--follower pure_pursuit|mpc] [--workers N] [--out DIR] [--seed S] \\
+        [--executor local|ray [--address auto|HOST:6379|local]]
 
 Results go to ``DIR/episodes.sqlite`` as each episode finishes; the same command run again
 resumes (only missing episodes run). The table is printed and written to ``DIR/table.csv``,
 ``.md`` and ``.tex``; paired tests against the reference planner (first planner unless
-``--reference``) to ``DIR/table_pairwise.csv`` and ``.md``.
+``--reference``) to ``DIR/table_pairwise.csv`` and ``.md``. ``--executor ray`` runs the
+episodes on a Ray cluster (see ``docs/ray.md``).
 
 ``--planners`` is a comma-separated list of planner specs; a spec's own options are also
 comma-separated (``teb:solver=ipopt,horizon=30``), so an item of the form ``key=value`` with
@@ -235,13 +237,14 @@ def report(store: EpisodeStore, plan: ComparePlan, args: argparse.Namespace) -> 
     print("written: " + ", ".join(str(p) for p in written))
 
 
-def _print_summary(s: HarnessSummary, workers: int) -> None:
+def _print_summary(s: HarnessSummary, workers: int, executor: str = "local") -> None:
     rate = episodes_per_second(s)
     per = ", ".join(f"{p} {v:.2f}" for p, v in rate.items())
+    where = "on the Ray cluster" if executor == "ray" else f"with {workers} worker(s)"
     print(
         f"{s.ran} episodes run, {s.skipped} already in the store, {s.failed} failed"
         + (f", {s.worker_crashes} worker crashes" if s.worker_crashes else "")
-        + f"; {s.wall_s:.1f} s with {workers} worker(s)"
+        + f"; {s.wall_s:.1f} s {where}"
         + (f"; episodes/s per worker: {per}" if per else ""),
         file=sys.stderr,
     )
@@ -265,7 +268,7 @@ def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -
                 desc="navkit compare",
                 executor=executor,
             )
-            _print_summary(summary, workers)
+            _print_summary(summary, workers, getattr(args, "executor", "local"))
             if summary.interrupted:
                 print(
                     "navkit: interrupted; finished episodes are stored, run the same "

@@ -3,7 +3,8 @@
 ::
 
     python -m navkit.evaluation.reports [--episodes 1000] [--workers N] [--out reports]
-                                        [--cache runs/reports] [--executor local]
+                                        [--cache runs/reports] [--executor local|ray]
+                                        [--address auto|HOST:6379|local]
 
 Experiments (each a paired manifest run through the harness, cached in SQLite stores under
 ``--cache``; a second run finds every episode stored and only redraws):
