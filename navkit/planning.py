@@ -242,6 +242,8 @@ class FollowerCommand:
     v: float
     delta: float
     done: bool = False
+    status: str | None = None
+    """A follower failure (e.g. ``"solver_failed"``), counted in the episode; None when fine."""
 
 
 class Follower(ABC):

@@ -179,3 +179,23 @@ register_follower(
     "navkit.followers.pure_pursuit:PurePursuit",
     "pure pursuit: Ackermann steering law, speed-scaled look-ahead",
 )
+register_planner(
+    "teb",
+    "navkit.planners.teb:TebPlanner",
+    "TEB-style CasADi trajectory optimiser (fatrop/ipopt); commands from the band",
+)
+register_planner(
+    "teb_path",
+    "navkit.planners.teb:TebPathPlanner",
+    "TEB-style optimiser; its timed band goes to the follower",
+)
+register_planner(
+    "ompl",
+    "navkit.planners.ompl_planner:OmplPlanner",
+    "OMPL Dubins planner (BIT*, RRT*, Informed RRT*); path to the follower",
+)
+register_follower(
+    "mpc",
+    "navkit.followers.mpc:MpcFollower",
+    "kinematic-bicycle MPC in CasADi with an LQR terminal cost",
+)

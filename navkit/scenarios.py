@@ -36,7 +36,7 @@ import numpy as np
 
 from navkit.agents import AgentSpec
 from navkit.config import ConfigError, from_mapping, require, to_mapping
-from navkit.geometry import box_collides, point_circle_distance, point_rect_distance
+from navkit.geometry import box_collides, point_circle_distance, point_rect_distance, wrap_angle
 from navkit.robot import RobotConfig, footprint_box
 
 Pose = tuple[float, float, float]
@@ -224,7 +224,7 @@ def _sample_start_goal(
         if dmin <= d <= dmax:
             heading = math.atan2(g[1] - s[1], g[0] - s[0])
             # Start roughly facing the goal (+-45 deg), goal heading along the route.
-            th0 = heading + rng.uniform(-math.pi / 4, math.pi / 4)
+            th0 = wrap_angle(heading + rng.uniform(-math.pi / 4, math.pi / 4))
             return (float(s[0]), float(s[1]), float(th0)), (
                 float(g[0]),
                 float(g[1]),

@@ -31,7 +31,7 @@ import numpy as np
 
 from navkit._kernels import box_clearance, disc_clearances, laser_scan
 from navkit.agents import ExternalAgents
-from navkit.geometry import EMPTY_CIRCLES, FloatArray
+from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
 from navkit.paths import TrackedPath
 from navkit.planning import (
     AgentObservation,
@@ -148,7 +148,12 @@ class Simulation:
         self.seed = sc.seed if seed is None else seed
         self.rng = np.random.default_rng(self.seed)
         self.world = World.from_scenario(sc, self.rng)
-        self.robots = [AckermannRobot(self.robot_config, RobotState(*r.start)) for r in sc.robots]
+        self.robots = [
+            AckermannRobot(
+                self.robot_config, RobotState(r.start[0], r.start[1], wrap_angle(r.start[2]))
+            )
+            for r in sc.robots
+        ]
         self.goals = [np.array(r.goal, dtype=float) for r in sc.robots]
         self.active = [True] * len(self.robots)
         self.time = 0.0
@@ -319,6 +324,10 @@ class Simulation:
             g = self.goals[i]
             reached[i] = math.hypot(st.x - g[0], st.y - g[1]) <= self.scenario.goal_tolerance
         return StepReport(collision, reached, clearance)
+
+
+PLAN_LOG_EVERY = 10
+"""Command planners' trajectories (``info["trajectory"]``) are kept every this many calls."""
 
 
 def _brake(state: RobotState) -> tuple[float, float]:
@@ -510,6 +519,10 @@ def _decide(
         res = planner.plan(sim.observe(i, planner.needs_costmap, planner.oracle))
         latencies.append(res.latency)
         statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
+        traj = res.info.get("trajectory")
+        if traj is not None and len(latencies) % PLAN_LOG_EVERY == 1:
+            # Command planners that optimise a trajectory (TEB) expose it for plots.
+            plans.append((sim.time, np.asarray(traj, dtype=float)[:, :3].copy()))
         if isinstance(res.plan, CommandPlan):
             return res.plan.v, res.plan.delta
         return None
@@ -542,6 +555,9 @@ def _decide(
     end = tp.xy[-1]
     at_goal = math.hypot(end[0] - goal[0], end[1] - goal[1]) <= sim.scenario.goal_tolerance
     fc = follower.command(st, tp, at_goal)
+    if fc.status is not None:
+        key = f"follower_{fc.status}"
+        statuses[key] = statuses.get(key, 0) + 1
     if fc.done and not at_goal:
         # The path is used up: plan again right away rather than idle for a step.
         tracked[i] = None

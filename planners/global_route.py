@@ -17,7 +17,8 @@ Footprint grid. A pose ``(x, y, theta)`` is valid when every disc centre has cle
 ``h / sqrt(2)`` of its nearest node, so the nearest-node lookup never declares a colliding
 pose valid. The distances at the nodes are exact (analytic point-to-disc and point-to-box),
 computed once per map in windows around each obstacle. A lookup is three index operations
-on a ``bytes`` object (about 1 us per pose in Python, see ``benchmarks/bench_classical.py``).
+on a ``bytes`` object (1.4-2.4 us per call from OMPL on the shared machine, see
+``benchmarks/bench_classical.py``).
 """
 
 from __future__ import annotations

@@ -20,7 +20,9 @@ valid when the discs keep ``margin`` [m] from every static obstacle and wall and
 threshold raised by the lookup error, so lookups are conservative). Within
 ``relax_radius`` of the start and of the goal the margin is dropped (the robot may already
 be closer than the margin to something and must still plan away). Motions are checked
-every ``motion_step`` [m] of the space's metric.
+every ``motion_step`` [m] of the space's metric; between two checked states a disc centre
+moves at most ``motion_step / 2 (1 + o / R)`` (0.017 m by default, ``o`` the largest disc
+offset), the most the clearance can dip below the margin between checks.
 
 Information. The planner uses what the robot senses: the static obstacles of each
 observation (within sensor range) are accumulated in a map (:class:`ObstacleMemory`); the

@@ -31,10 +31,13 @@ like an infinite one near the path.
 Solver. Built once per robot in CasADi (``Opti``, stage-ordered for fatrop's structure
 detection) and turned into a function that returns what the solver reached; each call is
 warm-started from the previous solution shifted by one step. ``solver``: ``fatrop``
-(default), ``sqp`` (CasADi's SQP method with OSQP) or ``ipopt``. A solve that fails never
-drives the robot: the command comes from the previous solution shifted by one step (while
-one is left), otherwise the robot brakes; failures are counted in :attr:`MpcFollower.stats`
-and the last solve's details are in :attr:`MpcFollower.last_info`.
+(default; interior point, about 8 iterations a step), ``sqp`` (CasADi's SQP method with OSQP
+on the Hessian made convex by eigenvalue reflection, about 2 iterations a step) or
+``ipopt``. A solve that fails never drives the robot: the command comes from the previous
+solution shifted by one step (while one is left), otherwise the robot brakes; failures are
+counted in :attr:`MpcFollower.stats` and the last solve's details are in
+:attr:`MpcFollower.last_info`; failed solves also set ``FollowerCommand.status``,
+which the host counts in the episode.
 """
 
 from __future__ import annotations
@@ -236,7 +239,7 @@ class MpcProblem:
                     "error_on_fail": False,
                     # The Lagrangian Hessian is indefinite away from the path; OSQP needs a
                     # convex QP.
-                    "convexify_strategy": "eigen-clip",
+                    "convexify_strategy": "eigen-reflect",
                 },
             )
         else:
@@ -467,12 +470,12 @@ class MpcFollower(Follower):
         if self._sol is not None and self._sol_age < len(self._sol[1]):
             u = self._sol[1][self._sol_age]
             self.last_info = info
-            return FollowerCommand(float(u[0]), float(u[1]), False)
+            return FollowerCommand(float(u[0]), float(u[1]), False, status="solver_failed")
         self._sol = None
         self.stats["brakes"] += 1
         info["fallback"] = "brake"
         self.last_info = info
-        return FollowerCommand(0.0, state.delta, False)
+        return FollowerCommand(0.0, state.delta, False, status="solver_failed")
 
     def _guess(self, x0: FloatArray, ref: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
         assert self._problem is not None

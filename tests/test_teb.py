@@ -1,0 +1,239 @@
+"""TEB-like optimiser: band feasibility on fixed scenes, warm starts, failures, closed loop."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from navkit.planners.teb import TebPathPlanner, TebPlanner
+
+from navkit.config import ConfigError
+from navkit.geometry import box_clearance
+from navkit.planning import (
+    AgentObservation,
+    CommandPlan,
+    PathPlan,
+    PlannerContext,
+    PlanStatus,
+)
+from navkit.robot import AckermannRobot, RobotState, footprint_box, integrate
+from navkit.scenarios import RobotSpec, Scenario, make_scenario
+from navkit.sim import Simulation, run_episode
+
+pytest.importorskip("casadi")
+
+OBSTACLE_SCENE = Scenario(
+    robots=(RobotSpec((1.0, 5.0, 0.0), (4.0, 5.0, 0.0)),), circles=((2.5, 5.05, 0.3),)
+)
+
+
+@pytest.fixture(scope="module")
+def teb() -> TebPlanner:
+    """One planner (one OCP build) for the module; each test resets it."""
+    return TebPlanner(route="straight", lookahead=5.0)
+
+
+@pytest.fixture(scope="module")
+def teb_default() -> TebPlanner:
+    """The default configuration (OMPL route), built once."""
+    return TebPlanner()
+
+
+def _first_band(planner: TebPlanner, sc: Scenario, v0: float = 0.0):
+    planner.reset(PlannerContext(sc, sc.robot, 0, 0))
+    obs = Simulation(sc, seed=0).observe(0)
+    obs.state.v = v0
+    return planner.plan(obs), obs
+
+
+def test_band_is_collision_free_and_within_limits(teb: TebPlanner) -> None:
+    res, _obs = _first_band(teb, OBSTACLE_SCENE)
+    assert res.status is PlanStatus.OK, res.info
+    assert isinstance(res.plan, CommandPlan)
+    band = teb._band
+    assert band is not None
+    robot = OBSTACLE_SCENE.robot
+    X, U = band.X, band.U
+    circles = OBSTACLE_SCENE.circles_array
+    rects = OBSTACLE_SCENE.rects_array
+    margin = teb.config.margin
+    # Clearance of the real footprint box at every pose, and along every arc between poses
+    # (the constraints hold at the poses; between them the loss is second order).
+    for k in range(1, len(X)):
+        c = min(box_clearance(footprint_box(robot, *X[k, :3]), circles, rects))
+        assert c >= margin - 1e-3
+    for k in range(len(U)):
+        v, d, dt = U[k]
+        for f in np.linspace(0.0, 1.0, 6):
+            x, y, th = integrate(X[k, 0], X[k, 1], X[k, 2], v, d, robot.wheelbase, f * dt)
+            c = min(box_clearance(footprint_box(robot, x, y, th), circles, rects))
+            assert c >= margin - 0.02
+    # Limits: speed, steering (hence curvature), acceleration, steering rate, intervals.
+    v, d, dt = U[:, 0], U[:, 1], U[:, 2]
+    assert (v >= -1e-6).all() and (v <= robot.max_speed + 1e-6).all()
+    assert (np.abs(d) <= robot.max_steer + 1e-6).all()
+    vp = np.concatenate(([0.0], v[:-1]))
+    assert (v - vp <= robot.max_accel * dt + 1e-6).all()
+    assert (vp - v <= robot.max_decel * dt + 1e-6).all()
+    dp = np.concatenate(([0.0], d[:-1]))
+    assert (np.abs(d - dp) <= robot.max_steer_rate * dt + 1e-6).all()
+    assert dt[0] == pytest.approx(robot.dt, abs=1e-9)
+    # The first control is exactly what the simulated robot applies (no clipping).
+    r = AckermannRobot(robot, RobotState(*OBSTACLE_SCENE.robots[0].start))
+    assert r.step(v[0], d[0]) == pytest.approx((v[0], d[0]))
+    assert (dt[1:] >= teb.config.dt_min - 1e-6).all() and (dt[1:] <= teb.config.dt_max + 1e-6).all()
+    # Geometric curvature of the band (heading change over arc length) <= tan(max)/L.
+    ds = np.hypot(*np.diff(X[:, :2], axis=0).T)
+    moving = ds > 1e-4
+    kappa = np.abs(np.diff(X[:, 2]))[moving] / ds[moving]
+    assert kappa.max() <= robot.max_curvature * 1.01
+    # The band must actually detour around the disc and end at the goal.
+    assert np.abs(X[:, 1] - 5.0).max() > 0.3
+    assert math.hypot(X[-1, 0] - 4.0, X[-1, 1] - 5.0) < 0.1
+
+
+def test_dynamics_match_the_robot(teb: TebPlanner) -> None:
+    """Executing the band's controls on the simulator's robot reproduces its poses."""
+    _res, _obs = _first_band(teb, OBSTACLE_SCENE)
+    band = teb._band
+    assert band is not None
+    robot = OBSTACLE_SCENE.robot
+    x, y, th = band.X[0, :3]
+    for k, (v, d, dt) in enumerate(band.U):
+        x, y, th = integrate(x, y, th, v, d, robot.wheelbase, dt)
+        assert math.hypot(x - band.X[k + 1, 0], y - band.X[k + 1, 1]) < 1e-4
+
+
+def test_warm_restarts_converge_in_few_iterations(teb: TebPlanner) -> None:
+    sc = OBSTACLE_SCENE
+    teb.reset(PlannerContext(sc, sc.robot, 0, 0))
+    sim = Simulation(sc, seed=0)
+    iters = []
+    cold = 0
+    for step in range(30):
+        res = teb.plan(sim.observe(0))
+        assert res.status is PlanStatus.OK
+        assert isinstance(res.plan, CommandPlan)
+        if step == 0:
+            assert not res.info["warm"]
+            cold = res.info["iterations"]
+        else:
+            assert res.info["warm"]
+            iters.append(res.info["iterations"])
+        sim.step([(res.plan.v, res.plan.delta)])
+    # Interior-point warm starts (fatrop takes no dual guess): about half a cold solve
+    # while the band bends round the disc.
+    assert np.median(iters) <= 20
+    assert np.median(iters) <= 0.6 * cold
+    assert max(iters) < teb.config.max_iter
+
+
+def test_agents_are_avoided_at_their_predicted_positions(teb: TebPlanner) -> None:
+    sc = Scenario(robots=(RobotSpec((1.0, 5.0, 0.0), (4.5, 5.0, 0.0)),))
+    teb.reset(PlannerContext(sc, sc.robot, 0, 0))
+    obs = Simulation(sc, seed=0).observe(0)
+    # A pedestrian walking towards the robot along its line.
+    p0, vel, rad = np.array([[4.0, 5.0]]), np.array([[-0.4, 0.0]]), np.array([0.2])
+    obs.agents = AgentObservation(p0, vel, rad, ("pedestrian",))
+    res = teb.plan(obs)
+    assert res.status is PlanStatus.OK, res.info
+    band = teb._band
+    assert band is not None
+    robot = sc.robot
+    for k in range(1, len(band.X)):
+        x = band.X[k]
+        agent = p0[0] + vel[0] * x[6]
+        box = footprint_box(robot, *x[:3])
+        c = box_clearance(box, np.array([[agent[0], agent[1], rad[0]]]), np.zeros((0, 5)))[0]
+        assert c >= teb.config.agent_margin - 1e-3
+
+
+def test_infeasible_start_fails_and_brakes(teb: TebPlanner) -> None:
+    """At full speed 3 cm before a wall the robot cannot stop or turn away in time: the
+    solver must fail (not silently return its iterate) and the planner brake."""
+    robot_front = 1.0 + 0.25
+    sc = Scenario(
+        robots=(RobotSpec((1.0, 5.0, 0.0), (4.0, 5.0, 0.0)),),
+        rects=((robot_front + 0.03 + 0.1, 5.0, 0.2, 1.5, 0.0),),
+    )
+    res, _obs = _first_band(teb, sc, v0=0.6)
+    assert res.status in (PlanStatus.SOLVER_FAILED, PlanStatus.TIMEOUT)
+    assert isinstance(res.plan, CommandPlan)
+    assert res.plan.v == 0.0
+    assert res.info["fallback"] == "brake"
+    # The iteration cap bounds the work (fatrop has no wall-clock option).
+    assert res.info["iterations"] <= teb.config.max_iter_cold
+
+
+def test_failure_falls_back_to_the_previous_band(teb: TebPlanner) -> None:
+    sc = OBSTACLE_SCENE
+    teb.reset(PlannerContext(sc, sc.robot, 0, 0))
+    sim = Simulation(sc, seed=0)
+    res = teb.plan(sim.observe(0))
+    assert res.status is PlanStatus.OK and isinstance(res.plan, CommandPlan)
+    band = teb._band
+    assert band is not None
+    sim.step([(res.plan.v, res.plan.delta)])
+    obs = sim.observe(0)
+    # Make the next solve fail: a goal that is not a number poisons the problem.
+    orig = teb._local_goal
+    teb._local_goal = lambda o, r, ob: (np.array([np.nan, np.nan, 0.0]), True)
+    try:
+        res2 = teb.plan(obs)
+    finally:
+        teb._local_goal = orig
+    assert res2.status in (PlanStatus.SOLVER_FAILED, PlanStatus.TIMEOUT)
+    assert res2.info["fallback"] == "previous_band"
+    assert isinstance(res2.plan, CommandPlan)
+    # The previous band's control one period later (its first interval is one period).
+    assert res2.plan.v == pytest.approx(band.U[1, 0])
+    assert res2.plan.delta == pytest.approx(band.U[1, 1])
+
+
+def test_path_variant_hands_over_a_timed_band() -> None:
+    p = TebPathPlanner(route="straight", lookahead=5.0, n_intervals=20)
+    res, _obs = _first_band(p, OBSTACLE_SCENE)
+    assert p.kind == "path"
+    assert res.status is PlanStatus.OK
+    assert isinstance(res.plan, PathPlan) and res.plan.times is not None
+    assert res.plan.poses.shape == (21, 3)
+    assert (np.diff(res.plan.times) > 0).all()
+    assert p.replan_period == pytest.approx(0.2)
+
+
+def test_bad_options_are_config_errors() -> None:
+    with pytest.raises(ConfigError, match="dt_min"):
+        TebPlanner(dt_min=0.0)
+    with pytest.raises(ConfigError, match="solver"):
+        TebPlanner(solver="snopt")
+    with pytest.raises(ConfigError, match="unknown key"):
+        TebPlanner(horizon=3)
+
+
+def test_closed_loop_static16_reaches_goals(teb_default: TebPlanner) -> None:
+    """TEB alone (command output, OMPL route, sensed obstacles) on static-16 seeds."""
+    planner = teb_default
+    results = []
+    for seed in range(5):
+        sc = make_scenario("static16", seed)
+        ep = run_episode(sc, planner, seed=seed, record_scene=False)[0]
+        assert not ep.outcome.is_collision, (seed, ep.outcome)
+        results.append(ep.success)
+    assert sum(results) >= 4, results
+
+
+def test_closed_loop_is_deterministic(teb_default: TebPlanner) -> None:
+    sc = make_scenario("static4", 3)
+    planner = teb_default
+    a = run_episode(sc, planner, seed=3, max_steps=40, record_scene=False)[0]
+    b = run_episode(sc, planner, seed=3, max_steps=40, record_scene=False)[0]
+    assert np.array_equal(a.states, b.states)
+
+
+@pytest.mark.slow
+def test_contract_checker() -> None:
+    from navkit.check import check_planner
+
+    check_planner(TebPlanner())
+    check_planner(TebPathPlanner())
