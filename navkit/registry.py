@@ -199,3 +199,13 @@ register_follower(
     "navkit.followers.mpc:MpcFollower",
     "kinematic-bicycle MPC in CasADi with an LQR terminal cost",
 )
+register_planner(
+    "pathrl",
+    "navkit.learned.pathrl_planner:PathRLPlanner",
+    "PathRL: SAC policy that outputs Bezier control points (shipped checkpoint)",
+)
+register_planner(
+    "ppo",
+    "navkit.learned.velocity_planners:PPOPlanner",
+    "PPO velocity policy (Chen et al. 2020 style), direct commands (shipped checkpoint)",
+)

@@ -1,0 +1,178 @@
+"""Benchmark PathRL training throughput: SAC gradient steps/s, policy latency, env steps/s.
+
+Usage::
+
+    .venv/bin/python benchmarks/bench_pathrl.py [--threads 2] [--batch 256] [--steps 200]
+        [--variants fp32,shared,bf16,channels_last] [--env]
+
+Gradient steps are timed by calling ``SAC.train(gradient_steps=1, batch_size)`` repeatedly on
+a replay buffer pre-filled with random observations of the PathRL layout; the script prints
+the median and p95 of per-step wall time and steps/s = 1 / median. ``--env`` also times the
+real environment (one option per step) and policy inference (one decision, batch 1).
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import time
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+
+
+class _RandomEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """Same spaces as navkit/PathRL-v0, random observations (for timing the learner only)."""
+
+    def __init__(self) -> None:
+        self.observation_space = gym.spaces.Dict(  # type: ignore[assignment]
+            {
+                "costmap": gym.spaces.Box(0, 255, (3, 84, 84), np.uint8),
+                "goal": gym.spaces.Box(-np.inf, np.inf, (9,), np.float32),
+            }
+        )
+        self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        return self.observation_space.sample()
+
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        return self._obs(), {}
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        return self._obs(), 0.0, False, False, {}
+
+
+def _stats(ts: list[float]) -> tuple[float, float]:
+    a = np.asarray(ts)
+    return float(np.median(a)), float(np.percentile(a, 95))
+
+
+def bench_grad(variant: str, batch: int, steps: int) -> None:
+    from navkit.learned.networks import count_parameters, policy_kwargs
+    from navkit.learned.sac import SharedEncoderSAC
+    from stable_baselines3 import SAC
+
+    env = _RandomEnv()
+    cls = SharedEncoderSAC if variant.startswith("shared_encoder") else SAC
+    channels = (
+        (4, 8, 16) if "tiny" in variant else (8, 16, 32) if "small" in variant else (16, 32, 32)
+    )
+    pk = policy_kwargs(share_features_extractor=variant.startswith("shared"), channels=channels)
+    if variant == "sb3_default_norm":
+        pk["normalize_images"] = True
+    model = cls(
+        "MultiInputPolicy",
+        env,
+        buffer_size=5000,
+        batch_size=batch,
+        learning_starts=0,
+        policy_kwargs=pk,
+        device="cpu",
+        verbose=0,
+    )
+    if variant.endswith("channels_last"):
+        model.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
+    obs = env.reset()[0]
+    for _ in range(2000):
+        nxt = env._obs()
+        buf: Any = model.replay_buffer
+        buf.add(
+            {k: v[None] for k, v in obs.items()},
+            {k: v[None] for k, v in nxt.items()},
+            np.zeros((1, 3), np.float32),
+            np.zeros(1),
+            np.zeros(1),
+            [{}],
+        )
+        obs = nxt
+    from stable_baselines3.common.logger import configure
+
+    model.set_logger(configure(None, []))
+    ctx = (
+        torch.autocast("cpu", dtype=torch.bfloat16)
+        if variant.endswith("bf16")
+        else contextlib.nullcontext()
+    )
+    ts = []
+    with ctx:
+        for i in range(steps + 10):
+            t0 = time.perf_counter()
+            model.train(gradient_steps=1, batch_size=batch)
+            if i >= 10:
+                ts.append(time.perf_counter() - t0)
+    med, p95 = _stats(ts)
+    print(
+        f"{variant:14s} params actor={count_parameters(model.actor)} "
+        f"critic={count_parameters(model.critic)} total={count_parameters(model.policy)} | "
+        f"grad step median {med * 1e3:.1f} ms p95 {p95 * 1e3:.1f} ms -> {1 / med:.1f} steps/s"
+    )
+
+
+def bench_env(n: int) -> None:
+    from navkit.learned.networks import policy_kwargs
+    from navkit.learned.pathrl_env import PathRLEnv
+    from stable_baselines3 import SAC
+
+    env = PathRLEnv()
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    ts, ctl = [], 0
+    for _ in range(n):
+        t0 = time.perf_counter()
+        obs, _, term, trunc, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        ts.append(time.perf_counter() - t0)
+        ctl += info["control_steps"]
+        if term or trunc:
+            obs, _ = env.reset()
+    med, p95 = _stats(ts)
+    print(
+        f"env step (one option, {ctl / n:.1f} control steps avg): median {med * 1e3:.2f} ms "
+        f"p95 {p95 * 1e3:.2f} ms -> {1 / np.mean(ts):.0f} options/s"
+    )
+    model = SAC(
+        "MultiInputPolicy", env, buffer_size=10, policy_kwargs=policy_kwargs(), device="cpu"
+    )
+    ts = []
+    for _ in range(300):
+        t0 = time.perf_counter()
+        model.predict(obs, deterministic=True)
+        ts.append(time.perf_counter() - t0)
+    med, p95 = _stats(ts[20:])
+    print(f"policy inference (predict, batch 1): median {med * 1e3:.3f} ms p95 {p95 * 1e3:.3f} ms")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser()
+    p.add_argument("--threads", type=int, default=2)
+    p.add_argument("--batch", type=int, default=256)
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument(
+        "--variants",
+        default=(
+            "sb3_default_norm,sb3,sb3_shared,shared_encoder,shared_encoder_bf16,"
+            "shared_encoder_channels_last,shared_encoder_small,shared_encoder_tiny"
+        ),
+    )
+    p.add_argument("--env", action="store_true")
+    p.add_argument("--env-steps", type=int, default=500)
+    a = p.parse_args()
+    torch.set_num_threads(a.threads)
+    print(f"torch threads={torch.get_num_threads()} batch={a.batch}")
+    for v in a.variants.split(","):
+        if v:
+            bench_grad(v, a.batch, a.steps)
+    if a.env:
+        torch.set_num_threads(1)
+        bench_env(a.env_steps)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,161 @@
+"""PathRL's semi-discrete action: a cubic Bézier path in front of the robot.
+
+The paper (PathRL, Method, "Action Space") fits the path by a Bézier curve through the
+robot's current position ``P0 = (0, 0)`` and ``n = 3`` control points at fixed longitudinal
+coordinates ``l_i = i * d`` (``d = 0.4/3`` m) in the robot frame (x forward, y left); the
+policy chooses only their lateral offsets ``h_i = a_i * h_max`` with ``a in [-1, 1]^3``::
+
+    B(t) = (1-t)^3 P0 + 3 (1-t)^2 t P1 + 3 (1-t) t^2 P2 + t^3 P3,   t in [0, 1]
+
+Because the longitudinal coordinates are equally spaced, ``x(t) = 3 d t`` is linear, so
+``B' = (3d, y')``, ``B'' = (0, y'')`` and the curvature is
+``k(t) = |B' x B''| / |B'|^3 = 3 d |y''(t)| / (9 d^2 + y'(t)^2)^(3/2)``.
+
+Choice of ``h_max`` (the paper's footnote: "Dynamic constraints (acceleration, curvature) are
+satisfied by forcibly limiting planning parameters within reasonable ranges"). The path is
+for the rear-axle reference point, whose largest curvature is ``tan(max_steer) / wheelbase``
+= tan(0.785) / 0.2 = 5.0 1/m for the default :class:`navkit.robot.RobotConfig`. We require
+*every* path in the action box to satisfy ``max_t k(t) <= 5``. :func:`box_max_curvature`
+evaluates the worst case over the box (dense grid over actions and ``t`` then local
+refinement); it is monotone in ``h_max`` (nested boxes) and :func:`feasible_h_max` bisects
+on it: the bound is ``h_max* = 0.0548`` m (worst action ``(-1, 1, 1)``, peak at ``t = 0``).
+We use ``H_MAX = 0.054`` m, 1.5 % below it (worst case 4.94 1/m). ``tests/test_bezier.py``
+checks the bound on a dense action sample plus the box vertices and that ``h_max = 0.056``
+already violates it.
+
+Rewards (paper, "Reward Function"): ``r_curvature = -eps1 * sum_{i=0..N} k(i/N)`` with
+``N = 100`` and ``eps1 = 0.4``; ``r_straight = eps2 * (L_min - L)`` with ``eps2 = 200`` and
+``L_min = 3 d = 0.4`` m the length of the straight path (the shortest path in the box); the
+length ``L`` is measured by dense sampling (:data:`LENGTH_SAMPLES` chords).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+from navkit.config import ConfigError
+from navkit.geometry import FloatArray
+
+D_LONG: float = 0.4 / 3.0
+"""Longitudinal spacing ``d`` [m] of the control points (the paper's value)."""
+N_CTRL: int = 3
+"""Number of policy-chosen control points (``n``)."""
+H_MAX: float = 0.054
+"""Lateral range ``h_max`` [m] of the control points: every path in the action box has
+curvature <= 5 1/m (the default robot's limit); see the module docstring."""
+N_CURVATURE: int = 100
+"""``N``: the curvature sum runs over ``t = i / N``, ``i = 0..N``."""
+LENGTH_SAMPLES: int = 1000
+"""Chords used to measure the path length."""
+
+
+def _check_action(action: FloatArray) -> FloatArray:
+    a = np.asarray(action, dtype=float)
+    if a.shape[-1:] != (N_CTRL,):
+        raise ConfigError(f"action: expected {N_CTRL} values, got shape {a.shape}")
+    if not np.isfinite(a).all():
+        raise ConfigError(f"action: must be finite, got {a}")
+    return a
+
+
+def control_points(action: FloatArray, h_max: float = H_MAX, d: float = D_LONG) -> FloatArray:
+    """The four Bézier control points ``(4, 2)`` [m] in the robot frame for ``action``.
+
+    The action is clipped to ``[-1, 1]`` (SAC's squashed output already is)."""
+    a = np.clip(_check_action(action), -1.0, 1.0)
+    pts = np.zeros((N_CTRL + 1, 2))
+    pts[1:, 0] = d * np.arange(1, N_CTRL + 1)
+    pts[1:, 1] = a * h_max
+    return pts
+
+
+def evaluate(ctrl: FloatArray, t: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """``B(t)``, ``B'(t)``, ``B''(t)`` as ``(len(t), 2)`` arrays for control points ``ctrl``."""
+    t = np.asarray(t, dtype=float)[:, None]
+    p0, p1, p2, p3 = (np.asarray(ctrl, dtype=float)[i] for i in range(4))
+    u = 1.0 - t
+    b = u**3 * p0 + 3 * u**2 * t * p1 + 3 * u * t**2 * p2 + t**3 * p3
+    db = 3 * u**2 * (p1 - p0) + 6 * u * t * (p2 - p1) + 3 * t**2 * (p3 - p2)
+    ddb = 6 * u * (p2 - 2 * p1 + p0) + 6 * t * (p3 - 2 * p2 + p1)
+    return b, db, ddb
+
+
+def curvature(ctrl: FloatArray, t: FloatArray) -> FloatArray:
+    """Unsigned curvature ``k(t) = |B' x B''| / |B'|^3`` [1/m]."""
+    _, db, ddb = evaluate(ctrl, t)
+    cross = db[:, 0] * ddb[:, 1] - db[:, 1] * ddb[:, 0]
+    speed = np.hypot(db[:, 0], db[:, 1])
+    return np.abs(cross) / np.maximum(speed, 1e-12) ** 3
+
+
+def path_length(ctrl: FloatArray, samples: int = LENGTH_SAMPLES) -> float:
+    """Arc length [m] by summing ``samples`` chords."""
+    b, _, _ = evaluate(ctrl, np.linspace(0.0, 1.0, samples + 1))
+    return float(np.hypot(*np.diff(b, axis=0).T).sum())
+
+
+def curvature_reward(ctrl: FloatArray, eps1: float = 0.4, n: int = N_CURVATURE) -> float:
+    """``r_curvature = -eps1 * sum_{i=0..n} k(i/n)`` (paper, eq. for r^curvature)."""
+    return -eps1 * float(curvature(ctrl, np.linspace(0.0, 1.0, n + 1)).sum())
+
+
+def straight_reward(ctrl: FloatArray, eps2: float = 200.0, l_min: float = 0.4) -> float:
+    """``r_straight = eps2 * (L_min - L)`` (paper, eq. for r^straight); <= 0 in the box."""
+    return eps2 * (l_min - path_length(ctrl))
+
+
+def world_poses(ctrl: FloatArray, pose: FloatArray, samples: int = 41) -> FloatArray:
+    """The path as world-frame poses ``(samples, 3)`` [m, m, rad] from robot ``pose``
+    ``(x, y, theta)``: points at equal ``t`` steps, heading = tangent direction."""
+    b, db, _ = evaluate(ctrl, np.linspace(0.0, 1.0, samples))
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    out = np.empty((samples, 3))
+    out[:, 0] = x + c * b[:, 0] - s * b[:, 1]
+    out[:, 1] = y + s * b[:, 0] + c * b[:, 1]
+    out[:, 2] = th + np.arctan2(db[:, 1], db[:, 0])
+    return out
+
+
+def max_curvature(action: FloatArray, h_max: float = H_MAX, samples: int = 401) -> float:
+    """Largest curvature [1/m] along the path of ``action`` (dense ``t`` grid)."""
+    return float(curvature(control_points(action, h_max), np.linspace(0, 1, samples)).max())
+
+
+def box_max_curvature(h_max: float, grid: int = 11) -> tuple[float, FloatArray]:
+    """Worst-case curvature [1/m] over the whole action box ``[-1, 1]^3`` and its action.
+
+    A ``grid^3`` lattice of actions (vertices included) is scanned on a dense ``t`` grid,
+    then the best few are refined with bounded L-BFGS-B (a local optimisation)."""
+    g = np.linspace(-1.0, 1.0, grid)
+    cands = [(max_curvature(np.array(a), h_max), np.array(a)) for a in itertools.product(g, g, g)]
+    cands.sort(key=lambda c: -c[0])
+    best_k, best_a = cands[0]
+    for _, a0 in cands[:5]:
+        res = minimize(
+            lambda a: -max_curvature(a, h_max, 2001),
+            a0,
+            method="L-BFGS-B",
+            bounds=[(-1.0, 1.0)] * N_CTRL,
+        )
+        if -res.fun > best_k:
+            best_k, best_a = float(-res.fun), np.asarray(res.x)
+    return best_k, best_a
+
+
+def feasible_h_max(k_limit: float, lo: float = 1e-3, hi: float = 0.5, tol: float = 1e-4) -> float:
+    """Largest ``h_max`` [m] (within ``tol``) whose whole action box has curvature
+    <= ``k_limit`` [1/m], by bisection on :func:`box_max_curvature`."""
+    if k_limit <= 0:
+        raise ConfigError(f"k_limit: must be positive, got {k_limit}")
+    while hi - lo > tol:
+        mid = 0.5 * (lo + hi)
+        if box_max_curvature(mid, grid=7)[0] <= k_limit:
+            lo = mid
+        else:
+            hi = mid
+    return lo

@@ -1,0 +1,33 @@
+# Speed-robustness model (paper: trained at a maximum speed of 0.2 m/s): velocity_ppo.yaml with max_speed 0.2.
+# navkit train ppo  (learned/velocity_train.py; fields: VelocityTrainConfig)
+algo: ppo
+total_steps: 3000000
+n_envs: 4
+vec_env: subproc
+torch_threads: 1
+env:
+  families: [static4]
+  time_limit: 0.0           # the scenario's 60 s (6 m at 0.2 m/s is 30 s)
+  max_speed: 0.2
+  reward_scale: 0.01
+  reward: {time: 1.0}       # per-step penalty (3 per step at 0.6 m/s, scaled with speed)
+  include_velocity: true
+curriculum:
+  stages:
+    - {name: static4, families: [static4], promote_success: 0.85, window: 200, min_episodes: 200}
+    - {name: static16, families: [static16, static4], weights: [0.8, 0.2]}
+ppo:
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 3
+  learning_rate: 0.0003
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  log_std_init: -0.5
+eval_every: 150000
+eval_episodes: 20
+eval_families: [static4, static16]
+checkpoint_every: 50000
+max_wall_s: 5400          # 90 min wall on the shared 2-core machine

@@ -1,0 +1,31 @@
+# Speed-robustness model (paper: trained at a maximum speed of 0.2 m/s): velocity_psd.yaml with max_speed 0.2.
+# Curriculum: static4 -> static16 -> dynamic (pedestrians; static16 kept in the mix).
+# navkit train psd  (learned/velocity_train.py; fields: VelocityTrainConfig)
+algo: psd
+total_steps: 3000000
+n_envs: 4
+vec_env: subproc
+torch_threads: 1
+env:
+  families: [static4]
+  time_limit: 0.0           # the scenario's 60 s (6 m at 0.2 m/s is 30 s)
+  max_speed: 0.2
+  reward_scale: 0.01
+  reward: {time: 1.0}       # per-step penalty (3 per step at 0.6 m/s, scaled with speed)
+  pedestrian_map: true
+curriculum:
+  stages:
+    - {name: static4, families: [static4], promote_success: 0.85, window: 200, min_episodes: 200}
+    - {name: static16, families: [static16, static4], weights: [0.8, 0.2], promote_success: 0.9, window: 200, min_episodes: 300}
+    - {name: dynamic, families: [dyn4x4, ped6, static16], weights: [0.45, 0.3, 0.25]}
+ppo:
+  n_steps: 512
+  batch_size: 512
+  n_epochs: 3
+  learning_rate: 0.0003
+  log_std_init: -0.5
+eval_every: 150000
+eval_episodes: 20
+eval_families: [static16, dyn4x4]
+checkpoint_every: 50000
+max_wall_s: 5400          # 90 min wall on the shared 2-core machine

@@ -1,0 +1,179 @@
+"""Held-out evaluation of a PathRL checkpoint and its model card.
+
+``python -m navkit.learned.model_card CHECKPOINT --families static16 static24 dyn4x4
+--episodes 200 [--out results.json]`` runs the ``pathrl`` planner with pure pursuit through
+:func:`navkit.sim.run_episode` on scenario seeds ``0 .. episodes-1`` of each family (training
+only ever uses seeds >= 10 000, periodic evaluation during training 5 000-5 999, so these are
+held out) and reports the paper's metrics from :func:`navkit.metrics.episode_metrics`:
+SUCC (success rate), CUR [1/m] and delta-theta [rad] (means over all robots' episodes),
+LEN [m] and TIME [s] (means over successful episodes), plus the collision and time-out
+rates and the planning latency.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+
+def evaluate(
+    checkpoint: str, families: list[str], episodes: int, first_seed: int = 0, speed: float = 0.0
+) -> dict[str, dict[str, float]]:
+    """Per family: SUCC, CUR, LEN, TIME, delta_theta, collision, timeout, latency."""
+    from navkit.learned.pathrl_planner import PathRLPlanner
+
+    from navkit.followers.pure_pursuit import PurePursuit
+    from navkit.metrics import episode_metrics
+    from navkit.scenarios import make_scenario
+    from navkit.sim import run_episode
+
+    planner = PathRLPlanner(checkpoint=checkpoint, speed=speed)
+    out: dict[str, dict[str, float]] = {}
+    for fam in families:
+        rows: list[dict[str, Any]] = []
+        t0 = time.time()
+        for s in range(first_seed, first_seed + episodes):
+            sc = make_scenario(fam, s)
+            for ep in run_episode(sc, planner, PurePursuit(), seed=s, record_scene=False):
+                rows.append(episode_metrics(ep))
+        ok = [r for r in rows if r["success"]]
+        lat = np.array([r["latency_mean"] for r in rows])
+        out[fam] = {
+            "episodes": len(rows),
+            "SUCC": float(np.mean([r["success"] for r in rows])),
+            "CUR": float(np.mean([r["curvature"] for r in rows])),
+            "LEN": float(np.mean([r["length"] for r in ok])) if ok else float("nan"),
+            "TIME": float(np.mean([r["time"] for r in ok])) if ok else float("nan"),
+            "delta_theta": float(np.mean([r["delta_theta"] for r in rows])),
+            "collision": float(np.mean([r["collision"] for r in rows])),
+            "timeout": float(np.mean([r["outcome"] == "timeout" for r in rows])),
+            "latency_mean_ms": float(lat.mean() * 1e3),
+            "wall_s": time.time() - t0,
+        }
+    return out
+
+
+def table(results: dict[str, dict[str, float]]) -> str:
+    """Markdown table of :func:`evaluate`'s results."""
+    head = (
+        "| family | episodes | SUCC | CUR [1/m] | LEN [m] | TIME [s] | delta-theta [rad] "
+        "| collision | timeout |\n|---|---|---|---|---|---|---|---|---|\n"
+    )
+    rows = [
+        f"| {f} | {r['episodes']:.0f} | {r['SUCC']:.3f} | {r['CUR']:.3f} | {r['LEN']:.2f} | "
+        f"{r['TIME']:.2f} | {r['delta_theta']:.4f} | {r['collision']:.3f} | {r['timeout']:.3f} |"
+        for f, r in results.items()
+    ]
+    return head + "\n".join(rows) + "\n"
+
+
+def ship(
+    run_dir: str | Path,
+    model: str | Path,
+    name: str,
+    command: str,
+    results: dict[str, dict[str, float]],
+    notes: str = "",
+) -> Path:
+    """Copy ``model`` into ``learned/checkpoints/<name>.zip`` with its metadata JSON and a
+    model card ``<name>.md`` built from the run folder (config, state, curriculum, evals)."""
+    import shutil
+
+    import yaml
+    from navkit.learned.pathrl_env import PathRLEnvConfig
+    from navkit.learned.pathrl_planner import CHECKPOINT_DIR, write_metadata
+
+    from navkit.config import from_mapping
+
+    run = Path(run_dir)
+    cfg = yaml.safe_load((run / "config.yaml").read_text())
+    state_p = run / "checkpoint" / "state.json"
+    state = json.loads(state_p.read_text()) if state_p.exists() else {}
+    best_p = Path(model).parent / "eval.json"
+    best = json.loads(best_p.read_text()) if best_p.exists() else {}
+    dst = CHECKPOINT_DIR / f"{name}.zip"
+    CHECKPOINT_DIR.mkdir(exist_ok=True)
+    shutil.copyfile(model, dst)
+    env_cfg = from_mapping(PathRLEnvConfig, cfg["env"], "env")
+    write_metadata(
+        dst,
+        env_cfg,
+        {"training": {"command": command, "seed": cfg.get("seed"), "checkpoint_eval": best}},
+    )
+    promotions = state.get("promotions", [])
+    evals = state.get("evals", [])
+    lines = [
+        f"# Model card: {name}",
+        "",
+        "PathRL policy (SAC over cubic Bézier paths, :mod:`navkit.learned`), trained on this "
+        "machine (2 shared CPU cores) by the project's own training command.",
+        "",
+        "## Training",
+        "",
+        f"- Command: `{command}`",
+        f"- Seed: {cfg.get('seed')}",
+        f"- Shipped model: `{Path(model)}` (selected by the periodic held-out evaluation: "
+        f"{best.get('env_steps', '?')} env steps, {best.get('wall_time', float('nan')):.0f} s "
+        f"of training, stage {best.get('stage', '?')}, result {best.get('results', {})})",
+        f"- Run length when shipped: {state.get('num_timesteps', '?')} env steps (options), "
+        f"{state.get('n_updates', '?')} gradient steps, "
+        f"{state.get('wall_time', float('nan')):.0f} s wall time",
+        f"- Config (resolved): see `{name}.json` (env) and below.",
+        "",
+        "## Curriculum log",
+        "",
+        "```",
+        json.dumps(promotions, indent=1) if promotions else "no promotion (stayed in stage 1)",
+        "```",
+        "",
+        "## Periodic held-out evaluation during training (seeds 5000+, 20 episodes)",
+        "",
+        "| env steps | wall [s] | stage | results |",
+        "|---|---|---|---|",
+        *[
+            f"| {e['env_steps']} | {e['wall_time']:.0f} | {e['stage']} | {e['results']} |"
+            for e in evals
+        ],
+        "",
+        "## Evaluation (held-out seeds 0..N-1, pathrl planner + pure pursuit, "
+        "navkit.sim.run_episode, navkit.metrics)",
+        "",
+        table(results),
+        "",
+        notes,
+        "",
+        "## Resolved training config",
+        "",
+        "```yaml",
+        yaml.safe_dump(cfg, sort_keys=False).strip(),
+        "```",
+        "",
+    ]
+    card = CHECKPOINT_DIR / f"{name}.md"
+    card.write_text("\n".join(lines))
+    return dst
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("checkpoint")
+    p.add_argument("--families", nargs="+", default=["static16"])
+    p.add_argument("--episodes", type=int, default=200)
+    p.add_argument("--first-seed", type=int, default=0)
+    p.add_argument("--speed", type=float, default=0.0)
+    p.add_argument("--out", default=None)
+    a = p.parse_args(argv)
+    res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed)
+    print(table(res))
+    if a.out:
+        Path(a.out).write_text(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,328 @@
+"""PathRL's training environment ``navkit/PathRL-v0``: one step = one Bézier path (an option).
+
+Semi-MDP (paper, Method and Algorithm "SAC for the generation of paths"): the action is the
+three lateral offsets of the Bézier control points (:mod:`navkit.learned.bezier`); the
+environment turns it into a world-frame path from the robot's pose and lets the follower
+(pure pursuit) drive the whole path at a fixed speed (``speed``, default 0.6 m/s). The
+option ends when the path is done; it is *interrupted* early (the paper's safety
+interruption) as soon as the footprint comes within ``safety_distance`` of an obstacle,
+agent or wall, and of course on collision, arrival or time-out. ``info["control_steps"]``
+says how many 0.1 s control steps the option took.
+
+Observation ``{"costmap": (3, 84, 84) uint8, "goal": (9,) float32}``: three *path-based*
+frames (paper, "State Space"): the costmap and relative goal recorded at the start of the
+path before last, at the start of the last path and now, oldest first
+(``s_{t-(tau1+tau2)}, s_{t-tau1}, s_t``); at reset all three are the initial frame. The
+``frames="sensor"`` ablation uses the last three control steps instead. Goals are
+``(x / goal_scale, y / goal_scale, alpha / pi)`` of the relative goal pose (robot frame).
+
+Reward, exactly the paper's (``info`` carries every term)::
+
+    r = r_goal + r_safe + r_curvature + r_straight (+ r_progress, off by default)
+    r_goal = 500 on arrival; r_safe = -700 on collision
+    r_curvature = -0.4 * sum_{i=0..100} k(i/100)      r_straight = 200 * (0.4 - L)
+
+``use_straight=False`` drops ``r_straight`` (ablation). ``progress_reward`` (default 0) adds
+the documented dense shaping term ``progress_reward * (d_before - d_after)``, where ``d`` is
+the distance [m] to the goal, for runs where sparse arrival reward learns too slowly.
+
+Scenarios: each reset draws a family (``families``/``weights``, changed by the curriculum via
+:meth:`PathRLEnv.set_stage`) and a scenario seed ``seed_base + U[0, 10^7)`` from the env's
+RNG; seeds below ``seed_base`` (default 10 000) are never used for training and are the
+held-out evaluation seeds. ``reset(options={"family": f, "scenario_seed": s})`` pins both.
+In multi-robot families (``agents8``) the policy drives robot 0; the other robots follow the
+straight line to their goals with pure pursuit (non-reactive peers: full self-play, all
+robots driven by the learner, is not implemented).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from navkit.learned import bezier
+
+from navkit.config import ConfigError, from_mapping, require
+from navkit.followers.pure_pursuit import PurePursuit
+from navkit.paths import TrackedPath
+from navkit.planning import PathPlan
+from navkit.scenarios import FAMILIES, Scenario, make_scenario
+from navkit.sensing import SensorConfig, relative_goal
+from navkit.sim import Simulation
+
+ENV_ID = "navkit/PathRL-v0"
+N_FRAMES = 3
+GOAL_DIM = 3
+
+
+@dataclass(frozen=True)
+class PathRLEnvConfig:
+    """Options of :class:`PathRLEnv` (units in the docs)."""
+
+    families: tuple[str, ...] = ("static16",)
+    """Scenario families sampled at reset."""
+    weights: tuple[float, ...] = ()
+    """Sampling weights of ``families`` (empty: uniform)."""
+    speed: float = 0.6
+    """Fixed path-following speed [m/s]."""
+    frames: Literal["path", "sensor"] = "path"
+    """Frame stacking: path-based (the paper's) or the last three control steps."""
+    h_max: float = bezier.H_MAX
+    """Lateral range [m] of the control points (see :mod:`navkit.learned.bezier`)."""
+    safety_distance: float = 0.1
+    """Interrupt the option when the footprint clearance falls below this [m]."""
+    r_goal: float = 500.0
+    r_col: float = -700.0
+    eps1: float = 0.4
+    """Curvature penalty weight."""
+    eps2: float = 200.0
+    """Straightness penalty weight."""
+    use_straight: bool = True
+    """Include r_straight (False: the paper's ablation without it)."""
+    progress_reward: float = 0.0
+    """Dense shaping [1/m] on the reduction of the distance to the goal (0: off)."""
+    goal_scale: float = 5.0
+    """Relative goal x, y are divided by this [m] in the observation."""
+    max_control_steps: int = 40
+    """Cap on control steps per option (a 0.4 m path takes about 7 at 0.6 m/s)."""
+    seed_base: int = 10_000
+    """Training scenario seeds are ``>= seed_base``; lower seeds are held out."""
+
+    def __post_init__(self) -> None:
+        for f in self.families:
+            require(f in FAMILIES, "families", f"unknown family {f!r}; known: {sorted(FAMILIES)}")
+        require(len(self.families) > 0, "families", "must name at least one family")
+        require(
+            not self.weights or len(self.weights) == len(self.families),
+            "weights",
+            "must have one weight per family",
+        )
+        require(self.speed > 0, "speed", f"must be positive, got {self.speed}")
+        require(self.h_max > 0, "h_max", "must be positive")
+        require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
+        require(self.goal_scale > 0, "goal_scale", "must be positive")
+        require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
+        require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
+
+
+def observation_space(sensor: SensorConfig | None = None) -> gym.spaces.Dict:
+    """The Dict observation space of PathRL (also what a checkpoint must match)."""
+    n = (sensor or SensorConfig()).costmap_size
+    return gym.spaces.Dict(
+        {
+            "costmap": gym.spaces.Box(0, 255, (N_FRAMES, n, n), np.uint8),
+            "goal": gym.spaces.Box(-10.0, 10.0, (N_FRAMES * GOAL_DIM,), np.float32),
+        }
+    )
+
+
+def action_space() -> gym.spaces.Box:
+    """The three normalised lateral offsets."""
+    return gym.spaces.Box(-1.0, 1.0, (bezier.N_CTRL,), np.float32)
+
+
+def encode_goal(rel: np.ndarray, goal_scale: float) -> np.ndarray:
+    """Observation encoding ``(x / scale, y / scale, alpha / pi)`` of a relative goal."""
+    out = np.array([rel[0] / goal_scale, rel[1] / goal_scale, rel[2] / math.pi], np.float32)
+    return np.clip(out, -10.0, 10.0)
+
+
+def bezier_plan(action: np.ndarray, pose: np.ndarray, h_max: float, speed: float) -> PathPlan:
+    """The world-frame :class:`PathPlan` of ``action`` from ``pose`` at ``speed`` [m/s]."""
+    ctrl = bezier.control_points(action, h_max)
+    return PathPlan(bezier.world_poses(ctrl, pose), speed=speed)
+
+
+class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """Gymnasium environment of PathRL (see the module docstring)."""
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+
+    def __init__(
+        self,
+        config: PathRLEnvConfig | dict[str, Any] | None = None,
+        sensor: SensorConfig | None = None,
+    ) -> None:
+        super().__init__()
+        if config is None:
+            config = PathRLEnvConfig()
+        elif isinstance(config, dict):
+            config = from_mapping(PathRLEnvConfig, config, "env")
+        self.config: PathRLEnvConfig = config
+        self.sensor = sensor or SensorConfig()
+        self.observation_space = observation_space(self.sensor)  # type: ignore[assignment]
+        self.action_space = action_space()
+        self._families = config.families
+        self._probs = self._normalise(config.families, config.weights)
+        self.sim: Simulation | None = None
+        self.scenario: Scenario | None = None
+        self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
+        self._peer_paths: list[TrackedPath | None] = []
+        self.follower = PurePursuit()
+        self._peer_follower = PurePursuit()
+        self.last_plan: PathPlan | None = None
+
+    @staticmethod
+    def _normalise(families: tuple[str, ...], weights: tuple[float, ...]) -> np.ndarray:
+        w = np.asarray(weights if weights else [1.0] * len(families), dtype=float)
+        if w.shape != (len(families),) or (w < 0).any() or w.sum() <= 0:
+            raise ConfigError(f"weights: {list(weights)} do not fit families {list(families)}")
+        return w / w.sum()
+
+    def set_stage(
+        self, families: tuple[str, ...] | list[str], weights: tuple[float, ...] | list[float] = ()
+    ) -> None:
+        """Curriculum hook: sample future episodes from ``families`` (next reset on)."""
+        fams = tuple(families)
+        for f in fams:
+            if f not in FAMILIES:
+                raise ConfigError(f"families: unknown family {f!r}; known: {sorted(FAMILIES)}")
+        self._probs = self._normalise(fams, tuple(weights))
+        self._families = fams
+
+    # -- frames --------------------------------------------------------------------------
+    def _frame(self) -> tuple[np.ndarray, np.ndarray]:
+        sim = self.sim
+        assert sim is not None
+        st = sim.robots[0].state
+        cm = sim.costmap_renderer.render(sim.scan(0))
+        g = encode_goal(relative_goal(st.x, st.y, st.theta, sim.goals[0]), self.config.goal_scale)
+        return cm, g
+
+    def _obs(self) -> dict[str, np.ndarray]:
+        cms, gs = zip(*self._frames, strict=True)
+        return {"costmap": np.stack(cms), "goal": np.concatenate(gs).astype(np.float32)}
+
+    # -- gymnasium API -------------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        options = options or {}
+        unknown = set(options) - {"family", "scenario_seed", "scenario"}
+        if unknown:
+            raise ConfigError(f"reset options: unknown key(s) {sorted(unknown)}")
+        if "scenario" in options:
+            sc: Scenario = options["scenario"]
+        else:
+            fam = options.get("family")
+            if fam is None:
+                fam = self._families[int(self.np_random.choice(len(self._families), p=self._probs))]
+            s_seed = options.get("scenario_seed")
+            if s_seed is None:
+                s_seed = self.config.seed_base + int(self.np_random.integers(10_000_000))
+            sc = make_scenario(str(fam), int(s_seed))
+        self.scenario = sc
+        self.sim = Simulation(sc, self.sensor, sc.seed)
+        self.follower.reset(sc.robot)
+        self._peer_follower.reset(sc.robot)
+        self._peer_paths = [None] + [
+            TrackedPath(PathPlan(np.array([r.start, r.goal], dtype=float))) for r in sc.robots[1:]
+        ]
+        f = self._frame()
+        self._frames.clear()
+        for _ in range(N_FRAMES):
+            self._frames.append(f)
+        self.last_plan = None
+        return self._obs(), {"family": sc.family, "scenario_seed": sc.seed}
+
+    def _peer_commands(self) -> list[tuple[float, float] | None]:
+        sim = self.sim
+        assert sim is not None
+        cmds: list[tuple[float, float] | None] = [None] * len(sim.robots)
+        for j in range(1, len(sim.robots)):
+            tp = self._peer_paths[j]
+            if not sim.active[j] or tp is None:
+                continue
+            st = sim.robots[j].state
+            tp.update(st.x, st.y)
+            fc = self._peer_follower.command(st, tp, True)
+            cmds[j] = (fc.v, fc.delta)
+        return cmds
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        sim, sc, cfg = self.sim, self.scenario, self.config
+        if sim is None or sc is None:
+            raise ConfigError("PathRLEnv.step called before reset")
+        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+        ctrl = bezier.control_points(a, cfg.h_max)
+        r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
+        length = bezier.path_length(ctrl)
+        r_str = cfg.eps2 * (3 * bezier.D_LONG - length) if cfg.use_straight else 0.0
+        st = sim.robots[0].state
+        plan = PathPlan(bezier.world_poses(ctrl, st.pose), speed=cfg.speed)
+        self.last_plan = plan
+        tp = TrackedPath(plan)
+        self.follower.new_path(tp)
+        g = sim.goals[0]
+        d0 = math.hypot(st.x - g[0], st.y - g[1])
+        steps = 0
+        outcome: str | None = None
+        interrupted = False
+        sensor_frames = cfg.frames == "sensor"
+        while steps < cfg.max_control_steps:
+            st = sim.robots[0].state
+            tp.update(st.x, st.y)
+            fc = self.follower.command(st, tp, False)
+            if fc.done:
+                break
+            cmds = self._peer_commands()
+            cmds[0] = (fc.v, fc.delta)
+            rep = sim.step(cmds)
+            steps += 1
+            for j in range(1, len(sim.robots)):
+                if sim.active[j] and (rep.collision[j] is not None or rep.reached[j]):
+                    sim.active[j] = False
+            if sensor_frames:
+                self._frames.append(self._frame())
+            if rep.collision[0] is not None:
+                outcome = "collision_" + rep.collision[0]
+                break
+            if rep.reached[0]:
+                outcome = "success"
+                break
+            if sim.time >= sc.time_limit - 1e-9:
+                outcome = "timeout"
+                break
+            if rep.clearance[0] < cfg.safety_distance:
+                interrupted = True
+                break
+        st = sim.robots[0].state
+        d1 = math.hypot(st.x - g[0], st.y - g[1])
+        r_goal = cfg.r_goal if outcome == "success" else 0.0
+        r_safe = cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0
+        r_prog = cfg.progress_reward * (d0 - d1)
+        reward = r_goal + r_safe + r_curv + r_str + r_prog
+        terminated = outcome is not None and outcome != "timeout"
+        truncated = outcome == "timeout"
+        if not sensor_frames:
+            self._frames.append(self._frame())
+        elif steps == 0:  # nothing was driven: the frames did not advance
+            self._frames.append(self._frame())
+        info: dict[str, Any] = {
+            "control_steps": steps,
+            "interrupted": interrupted,
+            "r_goal": r_goal,
+            "r_safe": r_safe,
+            "r_curvature": r_curv,
+            "r_straight": r_str,
+            "r_progress": r_prog,
+            "path_length": length,
+            "outcome": outcome,
+            "family": sc.family,
+        }
+        if terminated or truncated:
+            info["is_success"] = outcome == "success"
+        return self._obs(), float(reward), terminated, truncated, info
+
+
+def register() -> None:
+    """Register ``navkit/PathRL-v0`` with gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="navkit.learned.pathrl_env:PathRLEnv")

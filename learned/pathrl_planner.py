@@ -1,0 +1,230 @@
+"""The ``pathrl`` planner: a trained PathRL policy that outputs Bézier paths.
+
+Kind ``"path"``: every call returns the Bézier path of the policy's action
+(:mod:`navkit.learned.bezier`) from the robot's current pose as a world-frame
+:class:`~navkit.planning.PathPlan` with the fixed driving speed the policy was trained with;
+the follower (pure pursuit by default) drives it. The host asks for a new path when the
+follower has finished the current one, and also when :meth:`PathRLPlanner.wants_replan`
+reports that the footprint came within the safety distance of an obstacle (the paper's
+safety interruption, as in training). The observation is built exactly as in
+:class:`~navkit.learned.pathrl_env.PathRLEnv`: three path-based frames (costmap and relative
+goal at the start of the path before last, of the last path, and now) or, for checkpoints
+trained with ``frames: sensor``, the last three control steps. Actions are deterministic
+(the mean of SAC's squashed Gaussian).
+
+Checkpoints: an SB3 ``model.zip`` with a sidecar ``<name>.json`` holding the environment
+config it was trained with (written by :func:`write_metadata`). The default is the shipped
+``learned/checkpoints/pathrl_default.zip``. A checkpoint whose observation or action layout
+differs from what this planner builds raises :class:`CheckpointMismatchError` naming both.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections import deque
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from navkit.learned import bezier
+from navkit.learned.pathrl_env import (
+    N_FRAMES,
+    PathRLEnvConfig,
+    action_space,
+    encode_goal,
+    observation_space,
+)
+
+from navkit.config import ConfigError, NavkitError, from_mapping
+from navkit.geometry import FloatArray
+from navkit.planning import Observation, PathPlan, Planner, PlannerContext, PlanResult, PlanStatus
+from navkit.robot import footprint_box
+from navkit.sensing import SensorConfig
+
+CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "pathrl_default.zip"
+
+
+class CheckpointMismatchError(NavkitError):
+    """The checkpoint's observation/action layout does not match the planner's."""
+
+
+@dataclass(frozen=True)
+class PathRLPlannerConfig:
+    checkpoint: str = ""
+    """Path of a ``model.zip`` ('' = the shipped default checkpoint)."""
+    speed: float = 0.0
+    """Path speed [m/s]; 0 = the speed the checkpoint was trained with."""
+    safety_distance: float = -1.0
+    """Replan when the footprint clearance drops below this [m]; < 0 = as in training."""
+
+
+def metadata_path(checkpoint: Path) -> Path:
+    return checkpoint.with_suffix(".json")
+
+
+def write_metadata(
+    checkpoint: str | Path, env: PathRLEnvConfig, extra: dict[str, Any] | None = None
+) -> Path:
+    """Write the sidecar JSON of ``checkpoint`` (env config + layout + ``extra``)."""
+    cp = Path(checkpoint)
+    sp = observation_space()
+    data = {
+        "env": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(env).items()},
+        "layout": {
+            "observation": {k: list(s.shape or ()) for k, s in sp.spaces.items()},
+            "action": list(action_space().shape or ()),
+        },
+        **(extra or {}),
+    }
+    p = metadata_path(cp)
+    p.write_text(json.dumps(data, indent=1))
+    return p
+
+
+def _shapes(space: Any) -> dict[str, list[int]] | list[int]:
+    if hasattr(space, "spaces"):
+        return {k: list(s.shape) for k, s in space.spaces.items()}
+    return list(space.shape)
+
+
+class PathRLPlanner(Planner):
+    """Trained PathRL policy as a path planner (see the module docstring)."""
+
+    kind = "path"
+    needs_costmap = True
+    Config = PathRLPlannerConfig
+    config: PathRLPlannerConfig
+
+    def __init__(self, config: Any = None, **options: Any) -> None:
+        super().__init__(config, **options)
+        self._load()
+        self.planned_paths: list[tuple[float, FloatArray]] = []
+        """(time [s], poses (N, 3)) of every path this planner produced in the episode."""
+        self.actions: list[FloatArray] = []
+
+    # -- checkpoint ----------------------------------------------------------------------
+    def _load(self) -> None:
+        import torch
+        from navkit.learned.sac import SharedEncoderSAC
+
+        cp = Path(self.config.checkpoint) if self.config.checkpoint else DEFAULT_CHECKPOINT
+        if not cp.exists():
+            raise ConfigError(f"pathrl: checkpoint {str(cp)!r} does not exist")
+        meta_p = metadata_path(cp)
+        env_data: dict[str, Any] = {}
+        if meta_p.exists():
+            env_data = json.loads(meta_p.read_text()).get("env", {})
+        self.env_config = from_mapping(PathRLEnvConfig, env_data, "checkpoint env")
+        from stable_baselines3 import SAC
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        torch.set_num_threads(1)
+        data, _, _ = load_from_zip_file(cp, device="cpu", load_data=True)
+        if data is None or "observation_space" not in data:
+            raise ConfigError(f"pathrl: {cp} is not a stable-baselines3 checkpoint")
+        want_obs = _shapes(observation_space(SensorConfig()))
+        want_act = _shapes(action_space())
+        got_obs, got_act = _shapes(data["observation_space"]), _shapes(data["action_space"])
+        if got_obs != want_obs or got_act != want_act:
+            raise CheckpointMismatchError(
+                f"pathrl: checkpoint {cp} has observation {got_obs} and action {got_act}, but "
+                f"this planner builds observation {want_obs} and action {want_act}"
+            )
+        shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
+        model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
+        self.model = model
+        self.actor = model.policy.actor
+        self.actor.set_training_mode(False)
+        self.checkpoint = cp
+        cfg = self.config
+        self.speed = cfg.speed if cfg.speed > 0 else self.env_config.speed
+        self.safety = (
+            cfg.safety_distance if cfg.safety_distance >= 0 else self.env_config.safety_distance
+        )
+
+    # -- observation ---------------------------------------------------------------------
+    def _frame(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
+        if obs.costmap is None:
+            raise ConfigError("pathrl: the observation has no costmap (needs_costmap is set)")
+        return (
+            np.asarray(obs.costmap, dtype=np.uint8),
+            encode_goal(obs.relative_goal, self.env_config.goal_scale),
+        )
+
+    def _policy_obs(self) -> dict[str, np.ndarray]:
+        cms, gs = zip(*self._frames, strict=True)
+        return {"costmap": np.stack(cms), "goal": np.concatenate(gs).astype(np.float32)}
+
+    def act(self, policy_obs: dict[str, np.ndarray]) -> FloatArray:
+        """Deterministic action in [-1, 1]^3 for a policy observation (batch of one)."""
+        import torch
+
+        with torch.no_grad():
+            t = {k: torch.as_tensor(v[None]) for k, v in policy_obs.items()}
+            a = self.actor(t, deterministic=True)
+        return np.asarray(a[0].numpy(), dtype=float)
+
+    # -- planner API ---------------------------------------------------------------------
+    def _reset(self, ctx: PlannerContext) -> None:
+        self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
+        self._walls = ctx.scenario.walls
+        self._robot = ctx.robot
+        self.planned_paths = []
+        self.actions = []
+
+    def _push_initial(self, obs: Observation) -> None:
+        f = self._frame(obs)
+        for _ in range(N_FRAMES):
+            self._frames.append(f)
+
+    def _plan(self, obs: Observation) -> PlanResult:
+        if not self._frames:
+            self._push_initial(obs)
+        elif self.env_config.frames == "path" or obs.time == 0.0:
+            self._frames.append(self._frame(obs))
+        elif self._last_sensor_time != obs.time:
+            self._frames.append(self._frame(obs))
+        self._last_sensor_time = obs.time
+        a = self.act(self._policy_obs())
+        ctrl = bezier.control_points(a, self.env_config.h_max)
+        st = obs.state
+        poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]))
+        self.planned_paths.append((obs.time, poses))
+        self.actions.append(a)
+        return PlanResult(PlanStatus.OK, PathPlan(poses, speed=self.speed), {"action": a.tolist()})
+
+    _last_sensor_time: float = -math.inf
+
+    def wants_replan(self, obs: Observation) -> bool:
+        """Safety interruption: True when the footprint is within ``safety_distance`` of an
+        obstacle, wall or agent. Sensor-frame checkpoints also record this step's frame."""
+        if self.env_config.frames == "sensor" and obs.costmap is not None and self._frames:
+            self._frames.append(self._frame(obs))
+            self._last_sensor_time = obs.time
+        return self.clearance(obs) < self.safety
+
+    def clearance(self, obs: Observation) -> float:
+        """Footprint clearance [m] to the observed obstacles, walls and agents."""
+        from navkit._kernels import box_clearance, disc_clearances
+
+        st = obs.state
+        box = footprint_box(self._robot, st.x, st.y, st.theta)
+        x0, y0, x1, y1 = obs.bounds
+        # box_clearance's walls are [0, w] x [0, h]; shift into that frame.
+        shifted = box.copy()
+        shifted[0] -= x0
+        shifted[1] -= y0
+        circ = obs.circles.copy()
+        rects = obs.rects.copy()
+        if len(circ):
+            circ[:, :2] -= (x0, y0)
+        if len(rects):
+            rects[:, :2] -= (x0, y0)
+        c = float(box_clearance(shifted, circ, rects, x1 - x0, y1 - y0, self._walls))
+        ag = obs.agents
+        if len(ag.radii):
+            c = min(c, float(np.min(disc_clearances(box, ag.positions, ag.radii))))
+        return c

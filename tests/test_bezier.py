@@ -1,0 +1,97 @@
+"""Tests of the PathRL Bézier action: geometry, curvature bound, rewards."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+from navkit.learned import bezier
+
+from navkit.config import ConfigError
+from navkit.robot import RobotConfig
+
+
+def test_straight_action_is_straight() -> None:
+    ctrl = bezier.control_points(np.zeros(3))
+    t = np.linspace(0, 1, 101)
+    assert np.allclose(bezier.curvature(ctrl, t), 0.0)
+    assert bezier.path_length(ctrl) == pytest.approx(0.4, abs=1e-12)
+    assert bezier.curvature_reward(ctrl) == 0.0
+    assert bezier.straight_reward(ctrl) == pytest.approx(0.0, abs=1e-9)
+    b, _, _ = bezier.evaluate(ctrl, np.array([0.0, 1.0]))
+    assert np.allclose(b, [[0, 0], [0.4, 0]])
+
+
+def test_endpoints_and_longitudinal_linearity() -> None:
+    a = np.array([0.3, -0.7, 0.9])
+    ctrl = bezier.control_points(a)
+    b, db, _ = bezier.evaluate(ctrl, np.linspace(0, 1, 11))
+    assert np.allclose(b[0], 0) and np.allclose(b[-1], [0.4, 0.9 * bezier.H_MAX])
+    assert np.allclose(b[:, 0], 0.4 * np.linspace(0, 1, 11))  # x(t) = 3 d t
+    assert np.allclose(db[:, 0], 0.4)
+
+
+def test_constant_curvature_of_known_quadratic() -> None:
+    # h = (0, h2, 3 h2) ... compare with the closed form 3d|y''|/(9d^2+y'^2)^1.5 at t = 0.
+    a = np.array([0.5, -0.2, 0.8])
+    h = a * bezier.H_MAX
+    d = bezier.D_LONG
+    k0 = 3 * d * abs(6 * (h[1] - 2 * h[0])) / (9 * d**2 + (3 * h[0]) ** 2) ** 1.5
+    assert bezier.curvature(bezier.control_points(a), np.array([0.0]))[0] == pytest.approx(k0)
+
+
+def test_mirrored_actions_give_mirrored_paths() -> None:
+    rng = np.random.default_rng(0)
+    for a in rng.uniform(-1, 1, (20, 3)):
+        c1, c2 = bezier.control_points(a), bezier.control_points(-a)
+        t = np.linspace(0, 1, 51)
+        b1, b2 = bezier.evaluate(c1, t)[0], bezier.evaluate(c2, t)[0]
+        assert np.allclose(b1[:, 0], b2[:, 0]) and np.allclose(b1[:, 1], -b2[:, 1])
+        assert np.allclose(bezier.curvature(c1, t), bezier.curvature(c2, t))
+        assert bezier.path_length(c1) == pytest.approx(bezier.path_length(c2))
+        assert bezier.curvature_reward(c1) == pytest.approx(bezier.curvature_reward(c2))
+
+
+def test_straight_reward_negative_off_straight() -> None:
+    ctrl = bezier.control_points(np.array([1.0, 1.0, 1.0]))
+    assert bezier.path_length(ctrl) > 0.4
+    assert bezier.straight_reward(ctrl) < 0
+    # eps2 * (L_min - L) scaling.
+    assert bezier.straight_reward(ctrl, eps2=100) == pytest.approx(
+        0.5 * bezier.straight_reward(ctrl)
+    )
+
+
+def test_every_path_in_box_is_feasible_for_the_robot() -> None:
+    k_robot = RobotConfig().max_curvature
+    assert k_robot == pytest.approx(5.0, rel=1e-3)
+    rng = np.random.default_rng(1)
+    actions = list(rng.uniform(-1, 1, (3000, 3)))
+    actions += [np.array(v) for v in itertools.product((-1.0, 1.0), repeat=3)]
+    worst = max(bezier.max_curvature(a) for a in actions)
+    assert worst <= k_robot
+    k_box, _ = bezier.box_max_curvature(bezier.H_MAX)
+    assert k_box <= k_robot
+    assert k_box > 0.95 * k_robot  # the range is not needlessly small
+
+
+def test_bound_is_tight_just_above_h_max() -> None:
+    k_robot = RobotConfig().max_curvature
+    h_over = 0.056
+    assert bezier.max_curvature(np.array([-1.0, 1.0, 1.0]), h_over) > k_robot
+
+
+def test_world_poses_follow_robot_pose() -> None:
+    ctrl = bezier.control_points(np.zeros(3))
+    p = bezier.world_poses(ctrl, np.array([1.0, 2.0, math.pi / 2]), samples=5)
+    assert np.allclose(p[:, 0], 1.0) and np.allclose(p[:, 1], 2.0 + np.linspace(0, 0.4, 5))
+    assert np.allclose(p[:, 2], math.pi / 2)
+
+
+def test_bad_action_rejected() -> None:
+    with pytest.raises(ConfigError, match="action"):
+        bezier.control_points(np.zeros(2))
+    with pytest.raises(ConfigError, match="finite"):
+        bezier.control_points(np.array([0.0, np.nan, 0.0]))

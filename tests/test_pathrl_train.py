@@ -1,0 +1,46 @@
+"""End-to-end PathRL training with the quick config (slow: a few minutes)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.slow
+
+
+def test_quick_training_end_to_end_and_resume(tmp_path: Path) -> None:
+    from navkit.learned.pathrl_planner import PathRLPlanner, write_metadata
+    from navkit.learned.train import load_config, train
+
+    from navkit.config import to_mapping
+    from navkit.scenarios import make_scenario
+    from navkit.sim import run_episode
+
+    out = tmp_path / "run"
+    cfg = load_config("quick")
+    final = train(cfg, seed=0, out_dir=out)
+    assert final.exists()
+    ck = out / "checkpoint"
+    assert (ck / "model.zip").exists() and (ck / "replay_buffer.pkl").exists()
+    state = json.loads((ck / "state.json").read_text())
+    assert state["num_timesteps"] >= cfg.run.total_env_steps
+    assert state["n_updates"] > 0
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    assert (out / "evals.json").exists() and (out / "best" / "model.zip").exists()
+
+    # Resume: a longer run continues from the checkpoint instead of starting over.
+    data = to_mapping(cfg)
+    data["run"]["total_env_steps"] = cfg.run.total_env_steps + 400
+    train(data, seed=0, out_dir=out)
+    state2 = json.loads((ck / "state.json").read_text())
+    assert state2["num_timesteps"] >= cfg.run.total_env_steps + 400
+    assert state2["n_updates"] > state["n_updates"]
+    assert state2["wall_time"] > state["wall_time"]
+
+    # The trained model drives the planner.
+    write_metadata(final, cfg.env)
+    planner = PathRLPlanner(checkpoint=str(final))
+    ep = run_episode(make_scenario("static4", 0), planner, seed=0, max_steps=50)[0]
+    assert len(ep.plans) >= 2
