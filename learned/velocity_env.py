@@ -1,0 +1,500 @@
+"""``navkit/Velocity-v0``: the velocity-output environment of the PPO, SAC and PSD baselines.
+
+The PathRL paper compares its path-output policy with policies that output a velocity
+command every control step (its PPO row follows Chen et al. 2020, "Distributed
+non-communicating multi-robot collision avoidance via map-based deep reinforcement
+learning"; SAC: Haarnoja et al. 2018; PSD: Yao et al. 2021, see :mod:`navkit.learned.psd`).
+
+Action (every control step, dt = 0.1 s): ``a in [-1, 1]^2`` mapped affinely to the linear
+speed ``v = (a0 + 1) / 2 * max_speed`` in ``[0, max_speed]`` (0.6 m/s; 0.2 m/s for the
+speed-robustness models) and the front-wheel angle ``delta = a1 * max_steer`` in
+``[-0.785, 0.785]`` rad. The robot's acceleration and steering-rate limits
+(:func:`navkit.robot.apply_limits`) then apply, as for every planner.
+
+Observation: three *sensor-based* frames, the costmaps and relative goals of the last three
+control steps (``s_{t-2}, s_{t-1}, s_t``), in the Dict layout of PathRL's extractor
+(:class:`navkit.learned.networks.PathRLExtractor`)::
+
+    costmap: (3, 84, 84) uint8    oldest frame first (PSD: 3 more pedestrian channels)
+    goal:    (9,) float32         (x / goal_scale, y / goal_scale, alpha / pi) per frame,
+                                  oldest first; + (v / max_speed, delta / max_steer) of the
+                                  current actuator state when ``include_velocity`` (11,)
+
+``include_velocity`` (default on) appends the robot's own speed and steering, which Chen et
+al.'s observation contains; a velocity policy acting every 0.1 s under acceleration and
+steering-rate limits needs its actuator state. It is a documented departure from "the same
+input as PathRL"; set it off for the strict layout. The first frame of an episode is repeated
+to fill the history. :class:`FrameHistory` builds this observation and is shared with the
+planners (:mod:`navkit.learned.velocity_planners`), so training and deployment see the same
+tensors.
+
+Reward (per control step; weights in :class:`VelocityRewardConfig`), in the style of Chen et
+al. 2020 (arrival, collision, progress, rotation penalty) with PathRL's terminal rewards::
+
+    r = r_arrival (+500, on reaching the goal)  |  r_collision (-700, on a collision)
+      + w_progress * (d_{t-1} - d_t)              w_progress = 80 per m (Chen: 2.5 per m
+                                                  against +15 arrival; scaled by 500/15 and
+                                                  rounded down)
+      - w_steer * max(0, |delta_t| - steer_free)  w_steer = 2 per rad above steer_free = 0.4
+                                                  rad (Chen: -0.1 |w| above 0.7 rad/s)
+      - w_steer_change * |delta_t - delta_{t-1}|  w_steer_change = 5 per rad (smoothness; the
+                                                  paper's delta-theta metric)
+      - w_time                                    per control step; 0 by default, 3 in the
+                                                  shipped configs (1 at 0.2 m/s): without
+                                                  it PPO's deterministic policy learned to
+                                                  stop in front of obstacles and time out
+
+with ``d`` the distance [m] from the rear-axle centre to the goal and ``delta`` the applied
+front-wheel angle [rad]. ``info`` carries each term (``r_arrival``, ``r_collision``,
+``r_progress``, ``r_steer``, ``r_steer_change``, ``r_time``), ``is_success``, ``outcome``,
+``family`` and ``clearance``. ``reward_scale`` multiplies the returned reward (the training
+configs use 0.01 so PPO's value targets stay O(1)); ``info`` terms are unscaled.
+
+Episodes end on arrival or collision (``terminated``) or at the time limit (``truncated``;
+the scenario's, or ``time_limit`` [s] when positive). Scenario families are sampled per
+episode with the current curriculum stage's weights (:meth:`VelocityEnv.set_stage`, called
+by the training loop with :class:`navkit.learned.curriculum.CurriculumTracker`).
+
+Training scenes use seeds ``>= seed_offset`` (10,000), so evaluations on seeds
+``0..seed_offset-1`` are held out. Generating a scene costs about 25 ms (its corridor check)
+against about 15-30 ms for a whole 100-step episode, so each worker keeps a pool of recent
+scenes and draws a new one with probability ``new_scene_prob`` (otherwise reuses one from
+the pool); an explicit ``reset(seed=...)`` clears the pool so resets are reproducible.
+Multi-robot families (``agents8``) are refused: the env drives one robot.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from navkit.config import ConfigError, from_mapping, require, to_mapping
+from navkit.planning import Observation
+from navkit.robot import RobotConfig, RobotState
+from navkit.scenarios import FAMILIES, Scenario, make_scenario
+from navkit.sensing import SensorConfig, relative_goal
+from navkit.sim import Simulation
+
+ENV_ID = "navkit/Velocity-v0"
+N_FRAMES = 3
+"""Frames in the observation (the paper's three)."""
+TRAIN_SEED_OFFSET = 10_000
+"""Training scenes use seeds at or above this; evaluation seeds below it are held out."""
+MULTI_ROBOT_FAMILIES = ("agents8",)
+
+
+@dataclass(frozen=True)
+class VelocityRewardConfig:
+    """Reward weights (see the module docstring)."""
+
+    arrival: float = 500.0
+    """Reward on reaching the goal (PathRL's r_goal)."""
+    collision: float = -700.0
+    """Reward on a collision (PathRL's r_safe)."""
+    progress: float = 80.0
+    """Weight [1/m] of the distance gained toward the goal in one step."""
+    steer: float = 2.0
+    """Weight [1/rad] of the applied steering angle beyond ``steer_free``."""
+    steer_free: float = 0.4
+    """Steering angle [rad] below which no steering penalty applies."""
+    steer_change: float = 5.0
+    """Weight [1/rad] of the change of the applied steering angle in one step."""
+    time: float = 0.0
+    """Penalty per control step."""
+
+    def __post_init__(self) -> None:
+        for name in ("progress", "steer", "steer_free", "steer_change", "time"):
+            require(getattr(self, name) >= 0, name, "must be >= 0")
+
+
+@dataclass(frozen=True)
+class VelocityEnvConfig:
+    """Options of :class:`VelocityEnv` (YAML ``env:`` section of a training config)."""
+
+    families: tuple[str, ...] = ("static4",)
+    """Scenario families sampled per episode (the curriculum overrides them per stage)."""
+    weights: tuple[float, ...] = ()
+    """Sampling weights of ``families`` (empty: uniform)."""
+    max_speed: float = 0.6
+    """Top of the speed action range [m/s] (also the robot's speed limit)."""
+    max_steer: float = 0.785
+    """Half-range of the steering action [rad] (also the robot's steering limit)."""
+    time_limit: float = 0.0
+    """Episode time limit [s]; 0 uses the scenario's."""
+    goal_scale: float = 5.0
+    """Relative goal positions are divided by this [m] (angles by pi)."""
+    include_velocity: bool = True
+    """Append the current (v / max_speed, delta / max_steer) to the goal vector."""
+    pedestrian_map: bool = False
+    """PSD: add pedestrian occupancy and velocity channels (:mod:`navkit.learned.psd`)."""
+    pedestrian_speed_scale: float = 1.5
+    """[m/s] Velocity that maps to the extreme (0 or 255) of a pedestrian velocity channel."""
+    reward: VelocityRewardConfig = field(default_factory=VelocityRewardConfig)
+    reward_scale: float = 1.0
+    """Multiplies the returned reward (``info`` terms stay unscaled)."""
+    new_scene_prob: float = 0.3
+    """Probability of generating a new scene at reset instead of reusing a pooled one."""
+    scene_pool: int = 200
+    """Scenes kept per family and worker for reuse."""
+
+    def __post_init__(self) -> None:
+        require(len(self.families) > 0, "families", "must name at least one family")
+        for f in self.families:
+            require(f in FAMILIES, "families", f"unknown family {f!r}; known: {sorted(FAMILIES)}")
+            require(
+                f not in MULTI_ROBOT_FAMILIES,
+                "families",
+                f"{f!r} has several robots; Velocity-v0 drives one robot",
+            )
+        require(
+            not self.weights or len(self.weights) == len(self.families),
+            "weights",
+            f"must have one weight per family ({len(self.families)})",
+        )
+        require(all(w >= 0 for w in self.weights), "weights", "must be >= 0")
+        require(not self.weights or sum(self.weights) > 0, "weights", "must have a positive sum")
+        require(0 < self.max_speed, "max_speed", "must be positive")
+        require(0 < self.max_steer < math.pi / 2, "max_steer", "must be in (0, pi/2)")
+        require(self.time_limit >= 0, "time_limit", "must be >= 0")
+        require(self.goal_scale > 0, "goal_scale", "must be positive")
+        require(self.pedestrian_speed_scale > 0, "pedestrian_speed_scale", "must be positive")
+        require(self.reward_scale > 0, "reward_scale", "must be positive")
+        require(0 <= self.new_scene_prob <= 1, "new_scene_prob", "must be in [0, 1]")
+        require(self.scene_pool >= 1, "scene_pool", "must be >= 1")
+
+    @classmethod
+    def from_mapping(cls, data: Any) -> VelocityEnvConfig:
+        return from_mapping(cls, data, "env")
+
+    def to_mapping(self) -> dict[str, Any]:
+        return dict(to_mapping(self))
+
+    @property
+    def costmap_channels(self) -> int:
+        from navkit.learned.psd import PEDESTRIAN_CHANNELS
+
+        return N_FRAMES + (PEDESTRIAN_CHANNELS if self.pedestrian_map else 0)
+
+    @property
+    def goal_dim(self) -> int:
+        return 3 * N_FRAMES + (2 if self.include_velocity else 0)
+
+    def layout(self, sensor: SensorConfig | None = None) -> dict[str, Any]:
+        """Observation/action layout, stored with checkpoints and compared on load."""
+        n = (sensor or SensorConfig()).costmap_size
+        return {
+            "costmap": [self.costmap_channels, n, n],
+            "goal": [self.goal_dim],
+            "action": [2],
+            "max_speed": self.max_speed,
+            "max_steer": self.max_steer,
+            "goal_scale": self.goal_scale,
+            "include_velocity": self.include_velocity,
+            "pedestrian_map": self.pedestrian_map,
+        }
+
+
+def observation_space(config: VelocityEnvConfig, sensor: SensorConfig) -> spaces.Dict:
+    n = sensor.costmap_size
+    return spaces.Dict(
+        {
+            "costmap": spaces.Box(0, 255, (config.costmap_channels, n, n), dtype=np.uint8),
+            "goal": spaces.Box(-10.0, 10.0, (config.goal_dim,), dtype=np.float32),
+        }
+    )
+
+
+def action_to_command(action: Any, max_speed: float, max_steer: float) -> tuple[float, float]:
+    """``a in [-1, 1]^2`` -> ``(v [m/s], delta [rad])`` (clipped to the box first)."""
+    a = np.clip(np.asarray(action, dtype=float).reshape(2), -1.0, 1.0)
+    return float((a[0] + 1.0) * 0.5 * max_speed), float(a[1] * max_steer)
+
+
+def robot_config_for(config: VelocityEnvConfig, base: RobotConfig) -> RobotConfig:
+    """The scenario's robot with the action ranges as its limits."""
+    return dataclasses.replace(
+        base,
+        max_speed=min(config.max_speed, base.max_speed),
+        max_steer=min(config.max_steer, base.max_steer),
+    )
+
+
+class FrameHistory:
+    """Builds the three-frame observation from :class:`navkit.planning.Observation` s.
+
+    Used by the environment and the planners alike. ``robot`` gives the sensor offset for the
+    pedestrian map and the actuator limits for normalising the velocity entries."""
+
+    def __init__(self, config: VelocityEnvConfig, sensor: SensorConfig, robot: RobotConfig) -> None:
+        self.config = config
+        self.sensor = sensor
+        self.robot = robot
+        n = sensor.costmap_size
+        self._costmaps = np.zeros((N_FRAMES, n, n), dtype=np.uint8)
+        self._goals = np.zeros((N_FRAMES, 3), dtype=np.float32)
+        self._ped: Any = None
+        if config.pedestrian_map:
+            from navkit.learned.psd import PedestrianMapRenderer
+
+            self._ped = PedestrianMapRenderer(sensor, config.pedestrian_speed_scale)
+        self._goal_div = np.array([config.goal_scale, config.goal_scale, math.pi], dtype=np.float32)
+
+    def reset(self, obs: Observation) -> dict[str, np.ndarray]:
+        """Start a new episode from a planner :class:`Observation` (the first frame fills
+        the whole history)."""
+        return self.reset_frame(*self._unpack(obs))
+
+    def push(self, obs: Observation) -> dict[str, np.ndarray]:
+        """Append the newest frame (dropping the oldest) and return the observation."""
+        return self.push_frame(*self._unpack(obs))
+
+    @staticmethod
+    def _unpack(obs: Observation) -> tuple[Any, ...]:
+        if obs.costmap is None:
+            raise ConfigError("FrameHistory needs observations with a costmap")
+        a = obs.agents
+        return (obs.costmap, obs.relative_goal, obs.state, a.positions, a.velocities, a.radii)
+
+    def reset_frame(
+        self,
+        costmap: np.ndarray,
+        rel_goal: Any,
+        state: RobotState,
+        positions: Any = None,
+        velocities: Any = None,
+        radii: Any = None,
+    ) -> dict[str, np.ndarray]:
+        """:meth:`reset` from the raw frame: costmap ``(n, n)`` uint8, relative goal
+        ``(x, y, alpha)`` [m, m, rad], robot state and the agents (world frame)."""
+        self._costmaps[:] = costmap
+        self._goals[:] = np.asarray(rel_goal, dtype=np.float32) / self._goal_div
+        return self._build(state, positions, velocities, radii)
+
+    def push_frame(
+        self,
+        costmap: np.ndarray,
+        rel_goal: Any,
+        state: RobotState,
+        positions: Any = None,
+        velocities: Any = None,
+        radii: Any = None,
+    ) -> dict[str, np.ndarray]:
+        """:meth:`push` from the raw frame (see :meth:`reset_frame`)."""
+        self._costmaps[:-1] = self._costmaps[1:]
+        self._costmaps[-1] = costmap
+        self._goals[:-1] = self._goals[1:]
+        self._goals[-1] = np.asarray(rel_goal, dtype=np.float32) / self._goal_div
+        return self._build(state, positions, velocities, radii)
+
+    def _build(
+        self, st: RobotState, positions: Any, velocities: Any, radii: Any
+    ) -> dict[str, np.ndarray]:
+        cm = self._costmaps
+        if self._ped is not None:
+            off = self.robot.center_offset
+            if positions is None:
+                positions, velocities, radii = np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0)
+            ped = self._ped.render(
+                st.x + off * math.cos(st.theta),
+                st.y + off * math.sin(st.theta),
+                st.theta,
+                positions,
+                velocities,
+                radii,
+            )
+            cm = np.concatenate((cm, ped), axis=0)
+        else:
+            cm = cm.copy()
+        goal = self._goals.reshape(-1)
+        if self.config.include_velocity:
+            goal = np.concatenate(
+                (
+                    goal,
+                    np.array(
+                        [st.v / self.config.max_speed, st.delta / self.config.max_steer],
+                        dtype=np.float32,
+                    ),
+                )
+            )
+        goal = np.clip(goal, -10.0, 10.0).astype(np.float32)
+        return {"costmap": cm, "goal": goal}
+
+
+class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+    """One robot driven by velocity commands in navkit scenarios (see module docstring).
+
+    ``reset(options={"family": F, "seed": S})`` or ``options={"scenario": Scenario}`` runs a
+    given scene (evaluation); otherwise scenes are sampled per the current stage."""
+
+    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
+
+    def __init__(
+        self,
+        config: VelocityEnvConfig | dict[str, Any] | None = None,
+        sensor: SensorConfig | None = None,
+    ) -> None:
+        super().__init__()
+        if config is None:
+            config = VelocityEnvConfig()
+        elif not isinstance(config, VelocityEnvConfig):
+            config = VelocityEnvConfig.from_mapping(config)
+        self.config = config
+        self.sensor = sensor or SensorConfig()
+        self.observation_space = observation_space(config, self.sensor)  # type: ignore[assignment]
+        self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+        self._families: tuple[str, ...] = config.families
+        self._probs = self._normalise(config.families, config.weights)
+        self._pool: dict[str, list[Scenario]] = {}
+        self._sim: Simulation | None = None
+        self._history: FrameHistory | None = None
+        self._dist = 0.0
+        self._limit = 0
+        self._family = ""
+
+    @staticmethod
+    def _normalise(families: tuple[str, ...], weights: tuple[float, ...]) -> np.ndarray:
+        w = np.asarray(weights if weights else (1.0,) * len(families), dtype=float)
+        return w / w.sum()
+
+    def set_stage(self, families: list[str] | tuple[str, ...], weights: Any = ()) -> None:
+        """Sample episodes from ``families`` with ``weights`` from the next reset on."""
+        cfg = dataclasses.replace(self.config, families=tuple(families), weights=tuple(weights))
+        self._families = cfg.families
+        self._probs = self._normalise(cfg.families, cfg.weights)
+
+    # -- scenes ------------------------------------------------------------------------
+    def _sample_scene(self) -> Scenario:
+        rng = self.np_random
+        fam = str(self._families[int(rng.choice(len(self._families), p=self._probs))])
+        pool = self._pool.setdefault(fam, [])
+        if not pool or rng.uniform() < self.config.new_scene_prob:
+            seed = int(rng.integers(TRAIN_SEED_OFFSET, 2**31 - 1))
+            sc = make_scenario(fam, seed)
+            if len(pool) < self.config.scene_pool:
+                pool.append(sc)
+            else:
+                pool[int(rng.integers(len(pool)))] = sc
+            return sc
+        return pool[int(rng.integers(len(pool)))]
+
+    def _prepare(self, sc: Scenario) -> Scenario:
+        if len(sc.robots) != 1:
+            raise ConfigError(
+                f"scenario {sc.name}: has {len(sc.robots)} robots; Velocity-v0 drives one robot"
+            )
+        changes: dict[str, Any] = {"robot": robot_config_for(self.config, sc.robot)}
+        if self.config.time_limit > 0:
+            changes["time_limit"] = self.config.time_limit
+        return dataclasses.replace(sc, **changes)
+
+    # -- gymnasium API -----------------------------------------------------------------
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+        super().reset(seed=seed)
+        if seed is not None:
+            self._pool.clear()
+        options = options or {}
+        if "scenario" in options:
+            sc = options["scenario"]
+        elif "family" in options:
+            sc = make_scenario(str(options["family"]), int(options.get("seed", 0)))
+        else:
+            sc = self._sample_scene()
+        sc = self._prepare(sc)
+        self._family = sc.family
+        sim = Simulation(sc, self.sensor, sc.seed)
+        self._sim = sim
+        self._history = FrameHistory(self.config, self.sensor, sc.robot)
+        self._limit = max(1, round(sc.time_limit / sc.robot.dt))
+        self._dist = self._goal_distance()
+        obs = self._history.reset_frame(*self._frame())
+        return obs, {"family": sc.family, "scenario": sc.name}
+
+    def _frame(self) -> tuple[Any, ...]:
+        """The current frame straight from the simulator (what ``sim.observe(0, costmap=True)``
+        gives the planners, without building the full :class:`Observation`)."""
+        sim = self._sim
+        assert sim is not None
+        st = sim.robots[0].state
+        cm = sim.costmap_renderer.render(sim.scan(0))
+        rel = relative_goal(st.x, st.y, st.theta, sim.goals[0])
+        if not self.config.pedestrian_map:
+            return cm, rel, st
+        x, y, _ = sim.sensor_pose(0)
+        pos, vel, rad, _k = sim.world.agent_discs()
+        if len(pos):
+            seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < self.sensor.sensor_range
+            pos, vel, rad = pos[seen], vel[seen], rad[seen]
+        return cm, rel, st, pos, vel, rad
+
+    def _goal_distance(self) -> float:
+        assert self._sim is not None
+        st = self._sim.robots[0].state
+        g = self._sim.goals[0]
+        return math.hypot(st.x - g[0], st.y - g[1])
+
+    def step(
+        self, action: np.ndarray
+    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+        sim, hist = self._sim, self._history
+        if sim is None or hist is None:
+            raise ConfigError("VelocityEnv.step called before reset")
+        cfg = self.config
+        rw = cfg.reward
+        v_cmd, d_cmd = action_to_command(action, cfg.max_speed, cfg.max_steer)
+        prev_delta = sim.robots[0].state.delta
+        rep = sim.step([(v_cmd, d_cmd)])
+        st = sim.robots[0].state
+        dist = self._goal_distance()
+        terms = {
+            "r_arrival": 0.0,
+            "r_collision": 0.0,
+            "r_progress": rw.progress * (self._dist - dist),
+            "r_steer": -rw.steer * max(0.0, abs(st.delta) - rw.steer_free),
+            "r_steer_change": -rw.steer_change * abs(st.delta - prev_delta),
+            "r_time": -rw.time,
+        }
+        self._dist = dist
+        collision = rep.collision[0]
+        reached = bool(rep.reached[0]) and collision is None
+        if collision is not None:
+            terms["r_collision"] = rw.collision
+            outcome = "collision_" + collision
+        elif reached:
+            terms["r_arrival"] = rw.arrival
+            outcome = "success"
+        else:
+            outcome = ""
+        terminated = collision is not None or reached
+        truncated = not terminated and sim.steps >= self._limit
+        if truncated:
+            outcome = "timeout"
+        obs = hist.push_frame(*self._frame())
+        reward = float(sum(terms.values())) * cfg.reward_scale
+        info: dict[str, Any] = dict(terms)
+        info.update(
+            {
+                "v": st.v,
+                "delta": st.delta,
+                "clearance": float(rep.clearance[0]),
+                "family": self._family,
+                "steps": sim.steps,
+            }
+        )
+        if terminated or truncated:
+            info["is_success"] = reached
+            info["outcome"] = outcome
+        return obs, reward, terminated, truncated, info
+
+
+def register_velocity_env() -> None:
+    """Register ``navkit/Velocity-v0`` with gymnasium (idempotent)."""
+    if ENV_ID not in gym.registry:
+        gym.register(id=ENV_ID, entry_point="navkit.learned.velocity_env:VelocityEnv")
