@@ -284,7 +284,8 @@ class Simulation:
         """Apply ``commands[i] = (v, delta)`` to each active robot (None for inactive
         robots), move the agents one period, then check collisions and arrivals."""
         dt = self.robot_config.dt
-        robots_ext = self.robots_as_agents()
+        # Only reactive agents need the robots as discs; skip the work in static scenes.
+        robots_ext = self.robots_as_agents() if self.world.groups else None
         for i, cmd in enumerate(commands):
             if self.active[i] and cmd is not None:
                 self.robots[i].step(cmd[0], cmd[1])
