@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navkit._kernels import box_clearance, disc_clearances, laser_scan
+from navkit._kernels import box_clearance, laser_scan
 from navkit.agents import ExternalAgents
 from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
 from navkit.paths import TrackedPath
@@ -303,10 +303,10 @@ class Simulation:
             if not self.active[i]:
                 continue
             box = boxes[i]
-            c = box_clearance(box, w.circles, w.rects, w.width, w.height, w.walls)
+            c = w.static_clearance(box)
             kind: str | None = "static" if c <= 0.0 else None
             if len(pos):
-                da = disc_clearances(box, pos, rad)
+                da = w.disc_clearance(box, pos, rad)
                 j = int(da.argmin())
                 ca = float(da[j])
                 if ca <= 0.0 and kind is None:

@@ -13,13 +13,13 @@ import numpy as np
 
 from navkit import _kernels as _k
 from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_groups
-from navkit.geometry import EMPTY_SEGMENTS, FloatArray, rect_segments
+from navkit.geometry import FloatArray
 
 
 class World:
     """Static geometry of a scenario plus its agent groups.
 
-    Precomputes what the sensors need every step (rectangle edges, bounding radii) once.
+    Precomputes what the sensors need every step (bounding radii of the boxes) once.
     """
 
     def __init__(
@@ -38,15 +38,8 @@ class World:
         self.rects = np.asarray(rects, dtype=float).reshape(-1, 5)
         self.walls = walls
         self.groups = groups or []
-        # Sensing precomputation: rectangle edges with the owning rectangle's index.
-        self.rect_segments = rect_segments(self.rects) if len(self.rects) else EMPTY_SEGMENTS
+        # Bounding radius [m] of each box, for range culling of sensed obstacles.
         self.rect_radius = 0.5 * np.hypot(self.rects[:, 2], self.rects[:, 3])
-        w, h = self.width, self.height
-        self.wall_segments = (
-            np.array([[0, 0, w, 0], [w, 0, w, h], [w, h, 0, h], [0, h, 0, 0]], dtype=float)
-            if walls
-            else EMPTY_SEGMENTS
-        )
 
     @classmethod
     def from_scenario(cls, scenario: object, rng: np.random.Generator) -> World:
