@@ -78,6 +78,8 @@ def bench_grad(variant: str, batch: int, steps: int) -> None:
         device="cpu",
         verbose=0,
     )
+    if "mirror" in variant:
+        model.mirror_augment = True  # type: ignore[attr-defined]
     if variant.endswith("channels_last"):
         model.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
     obs = env.reset()[0]
@@ -158,7 +160,8 @@ def main() -> None:
         "--variants",
         default=(
             "sb3_default_norm,sb3,sb3_shared,shared_encoder,shared_encoder_bf16,"
-            "shared_encoder_channels_last,shared_encoder_small,shared_encoder_tiny"
+            "shared_encoder_channels_last,shared_encoder_small,shared_encoder_small_mirror,"
+            "shared_encoder_tiny"
         ),
     )
     p.add_argument("--env", action="store_true")

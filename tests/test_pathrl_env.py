@@ -317,7 +317,7 @@ def test_mirror_augmentation_matches_mirrored_scene() -> None:
     def t(o: dict) -> dict:
         return {k: torch.as_tensor(v[None]).float() for k, v in o.items()}
 
-    f0, f1, fa = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), torch.tensor([True]))
+    f0, f1, fa = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 1)
     assert np.allclose(f0["goal"][0].numpy(), m0["goal"], atol=1e-5)
     assert np.allclose(f1["goal"][0].numpy(), m1["goal"], atol=1e-4)
     assert np.allclose(fa[0].numpy(), -a)
@@ -326,8 +326,8 @@ def test_mirror_augmentation_matches_mirrored_scene() -> None:
     mirror = m0["costmap"] > 0
     shifted = np.roll(flipped, -1, axis=-1) | flipped | np.roll(flipped, 1, axis=-1)
     assert (mirror <= shifted).mean() > 0.99 and mirror.sum() > 0
-    # Unmasked samples are untouched.
-    g0, _, ga = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), torch.tensor([False]))
+    # Rows past n_mirror are untouched.
+    g0, _, ga = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 0)
     assert torch.equal(g0["goal"], t(o0)["goal"]) and np.allclose(ga[0].numpy(), a)
 
 

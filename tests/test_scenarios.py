@@ -9,6 +9,7 @@ import pytest
 from navkit.config import ConfigError
 from navkit.scenarios import (
     FAMILIES,
+    Scenario,
     load_scenario,
     make_scenario,
     save_scenario,
@@ -143,3 +144,50 @@ def test_static_long_routes_share_routes_with_crowded_ones():
     b = make_scenario("long_routes_static", 3)
     assert a.robots == b.robots and a.circles == b.circles and a.rects == b.rects
     assert a.agents and not b.agents
+
+
+def _corridor_full_grid(sc: Scenario, start: tuple, goal: tuple, res: float = 0.05) -> bool:
+    """Reference for corridor_exists: every grid cell tested against every obstacle."""
+    from scipy import ndimage
+
+    from navkit.geometry import point_rect_distance
+
+    w, h = sc.arena
+    nx, ny = int(np.ceil(w / res)), int(np.ceil(h / res))
+    gx, gy = np.meshgrid((np.arange(nx) + 0.5) * res, (np.arange(ny) + 0.5) * res, indexing="ij")
+    pts = np.stack((gx.ravel(), gy.ravel()), axis=1)
+    infl = 0.5 * sc.robot.width + 0.05
+    free = np.ones(len(pts), bool)
+    for cx, cy, r in sc.circles_array:
+        free &= np.hypot(pts[:, 0] - cx, pts[:, 1] - cy) > r + infl
+    if len(sc.rects_array):
+        free &= (point_rect_distance(pts, sc.rects_array) > infl).all(axis=1)
+    if sc.walls:
+        free &= (pts[:, 0] > infl) & (pts[:, 1] > infl) & (pts[:, 0] < w - infl)
+        free &= pts[:, 1] < h - infl
+    labels, _ = ndimage.label(free.reshape(nx, ny))
+
+    def lab(p: tuple) -> int:
+        return int(
+            labels[min(max(int(p[0] / res), 0), nx - 1), min(max(int(p[1] / res), 0), ny - 1)]
+        )
+
+    return lab(start) != 0 and lab(start) == lab(goal)
+
+
+def test_corridor_windowed_grid_equals_full_grid() -> None:
+    from navkit.scenarios import corridor_exists
+
+    rng = np.random.default_rng(3)
+    answers = []
+    for fam in ("static16", "static24", "long_routes_static"):
+        for seed in range(8):
+            sc = make_scenario(fam, seed)
+            w, h = sc.arena
+            for _ in range(4):
+                st = (rng.uniform(0, w), rng.uniform(0, h), 0.0)
+                gl = (rng.uniform(0, w), rng.uniform(0, h), 0.0)
+                got = corridor_exists(sc, st, gl)
+                assert got == _corridor_full_grid(sc, st, gl), (fam, seed, st, gl)
+                answers.append(got)
+    assert any(answers) and not all(answers)  # both outcomes were exercised

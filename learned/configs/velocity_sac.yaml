@@ -3,7 +3,7 @@
 # navkit train sac  (learned/velocity_train.py; fields: VelocityTrainConfig)
 algo: sac
 total_steps: 1000000
-n_envs: 4
+n_envs: 2                 # 2 env steps per gradient step, as PathRL
 vec_env: subproc
 torch_threads: 1
 env:
@@ -16,8 +16,8 @@ curriculum:
     - {name: static4, families: [static4], promote_success: 0.85, window: 200, min_episodes: 200}
     - {name: static16, families: [static16, static4], weights: [0.8, 0.2]}
 sac:
-  buffer_size: 100000       # about 4.2 GB of Dict observations (obs and next_obs)
-  batch_size: 256
+  buffer_size: 60000        # about 2.5 GB of Dict observations (obs and next_obs)
+  batch_size: 128           # 256 halved the gradient steps/s on the shared 2 cores
   learning_starts: 5000
   train_freq: 1             # per env: with 4 envs, 4 env steps per gradient step
   gradient_steps: 1
