@@ -90,6 +90,7 @@ needed because ``Planner.kind`` is a class attribute.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -392,6 +393,19 @@ class TebOcp:
         return band, stats
 
 
+@functools.lru_cache(maxsize=8)
+def _built_ocp(robot: RobotConfig, cfg: TebConfig) -> TebOcp:
+    """The problem built for ``(robot, cfg)``, shared by every planner in the process.
+
+    The build (Opti graph, ``to_function``; about 1 s) was a third of a static16 episode:
+    the harness builds a fresh planner per episode and self-play one per robot. The compiled
+    functions are stateless between calls (every input, guess and multiplier included, is
+    passed in), so sharing them does not change a result; tests/test_teb.py checks an
+    episode is identical after the function has served another episode."""
+    offsets, _ = footprint_discs(robot, cfg.n_discs)
+    return TebOcp(robot, cfg, offsets)
+
+
 def _simulate(state: FloatArray, U: FloatArray, robot: RobotConfig) -> FloatArray:
     """States ``(N + 1, 7)`` of the band's model from ``state`` (x, y, theta, v, delta)
     under controls ``U (N, 3)`` (exact arcs)."""
@@ -427,7 +441,7 @@ class TebPlanner(Planner):
         self.offsets, self.disc_r = footprint_discs(robot, cfg.n_discs)
         key = (robot, cfg)
         if self._ocp is None or self._ocp_key != key:
-            self._ocp = TebOcp(robot, cfg, self.offsets)  # the build: once per robot/config
+            self._ocp = _built_ocp(robot, cfg)  # the build: once per robot/config/process
             self._ocp_key = key
         self.walls = bool(ctx.scenario.walls)
         self.memory = ObstacleMemory()
