@@ -149,6 +149,16 @@ def bench_env(n: int) -> None:
         ts.append(time.perf_counter() - t0)
     med, p95 = _stats(ts[20:])
     print(f"policy inference (predict, batch 1): median {med * 1e3:.3f} ms p95 {p95 * 1e3:.3f} ms")
+    from navkit.learned.pathrl_planner import PathRLPlanner
+
+    planner = PathRLPlanner()  # the shipped checkpoint, as deployed: actor forward only
+    ts = []
+    for _ in range(300):
+        t0 = time.perf_counter()
+        planner.act(obs)
+        ts.append(time.perf_counter() - t0)
+    med, p95 = _stats(ts[20:])
+    print(f"planner decision (PathRLPlanner.act): median {med * 1e3:.3f} ms p95 {p95 * 1e3:.3f} ms")
 
 
 def main() -> None:
