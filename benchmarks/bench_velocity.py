@@ -49,13 +49,18 @@ def bench_env(reps: int, steps: int, ped: bool) -> list[float]:
     return rates
 
 
-def bench_ppo(reps: int, algo: str, rollouts: int) -> tuple[list[float], list[float]]:
-    """(env steps/s incl. updates, update microseconds per sample-epoch)."""
+def bench_ppo(
+    reps: int, algo: str, rollouts: int, n_envs: int = 0
+) -> tuple[list[float], list[float]]:
+    """(env steps/s incl. updates, update microseconds per sample-epoch); ``n_envs`` > 0
+    overrides the shipped config's number of subprocess envs."""
     from navkit.learned.curriculum import CurriculumTracker
     from navkit.learned.velocity_train import _make_callback, build_model, load_config, make_vec_env
 
     cfg = load_config(None, algo)
     cfg = dataclasses.replace(cfg, eval_every=0, checkpoint_every=0, max_wall_s=0.0)
+    if n_envs > 0:
+        cfg = dataclasses.replace(cfg, n_envs=n_envs)
     torch.set_num_threads(cfg.torch_threads)
     env = make_vec_env(cfg, 0)
     model = build_model(cfg, env, 0, None)
@@ -140,6 +145,7 @@ def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--reps", type=int, default=5)
     p.add_argument("--quick", action="store_true", help="fewer steps per repetition")
+    p.add_argument("--ppo-envs", default="", help="also time PPO with these n_envs, e.g. 8")
     a = p.parse_args()
     steps = 500 if a.quick else 2000
     print(f"env steps/s, static16 (1 process):      {_stats(bench_env(a.reps, steps, False))}")
@@ -147,6 +153,9 @@ def main() -> None:
     rates, ups = bench_ppo(a.reps, "ppo", 1 if a.quick else 2)
     print(f"PPO env steps/s incl. updates:          {_stats(rates)}")
     print(f"PPO update us per sample per epoch:     {_stats(ups)}")
+    for n in [int(x) for x in a.ppo_envs.split(",") if x]:
+        rates, ups = bench_ppo(a.reps, "ppo", 1 if a.quick else 2, n_envs=n)
+        print(f"PPO env steps/s incl. updates, {n} envs:  {_stats(rates)}")
     sac = bench_sac(a.reps, 20 if a.quick else 50)
     print(f"SAC gradient steps/s (batch 256):       {_stats(sac)}")
     lat = bench_planner(200)

@@ -31,5 +31,7 @@ run:
 curriculum:
   stages:
     - {name: static4, families: [static4], promote_success: 0.85, window: 100, min_episodes: 100}
-    - {name: static16, families: [static16], promote_success: 0.95, window: 200, min_episodes: 300}
+    # max_env_steps added at 89k env steps of the shipped run: its rolling success had
+    # plateaued at 0.80-0.85, under the 0.95 rule, and stage 2 was never reached.
+    - {name: static16, families: [static16], promote_success: 0.95, window: 200, min_episodes: 300, max_env_steps: 60000}
     - {name: dynamic, families: [dyn4x4, ped6, agents8, static16], weights: [0.35, 0.25, 0.15, 0.25]}
