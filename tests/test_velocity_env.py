@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import math
+import pathlib
 
 import numpy as np
 import pytest
@@ -321,3 +322,29 @@ def test_shipped_training_configs_load_and_are_consistent() -> None:
         VelocityTrainConfig(algo="psd")
     with pytest.raises(ConfigError, match="no file"):
         load_config("nonexistent", "ppo")
+
+
+def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None:
+    from navkit.learned.velocity_card import main as card_main
+
+    folder = _random_checkpoint(tmp_path, "psd", VelocityEnvConfig(pedestrian_map=True))
+    rec_p = tmp_path / "psd" / "env_config.json"
+    rec = json.loads(rec_p.read_text())
+    rec.update(seed=7, env_steps=123_456, gradient_steps=789, wall_s=600.0)
+    rec_p.write_text(json.dumps(rec))
+    promo = {"from": "static4", "to": "static16", "env_steps": 50_000, "success_rate": 0.85}
+    events = [{"env_steps": 50_000, "wall_s": 300.0, "promotion": promo}]
+    (tmp_path / "psd" / "events.jsonl").write_text("\n".join(json.dumps(e) for e in events))
+    row = dict.fromkeys(("CUR", "LEN", "TIME", "DTHETA", "CUR_all", "DTHETA_all"), 0.5)
+    ev = {"dyn4x4": {"episodes": 200, "SUCC": 0.615, "COLL": 0.3, "TIMEOUT": 0.085, **row}}
+    ev["dyn4x4"]["latency_ms"] = 2.0
+    (tmp_path / "eval.json").write_text(json.dumps(ev))
+    assert card_main(["psd", folder, "--eval", str(tmp_path / "eval.json")]) == 0
+    card = (tmp_path / "psd" / "MODEL_CARD.md").read_text()
+    assert "Seed 7" in card and "123,456" in card and "789" in card
+    assert "206 env steps/s" in card  # 123,456 / 600 s
+    assert "static4 -> static16 at 50,000 env steps" in card
+    assert "| dyn4x4 | 200 | 0.615 |" in card
+    assert "dyn4x4: paper 0.911, ours 0.615" in card
+    with pytest.raises(SystemExit):  # a ppo card for a psd model is refused
+        card_main(["ppo", folder, "--eval", str(tmp_path / "eval.json")])
