@@ -117,9 +117,13 @@ def ship(
         "",
         f"- Command: `{command}`",
         f"- Seed: {cfg.get('seed')}",
-        f"- Shipped model: `{Path(model)}` (selected by the periodic held-out evaluation: "
-        f"{best.get('env_steps', '?')} env steps, {best.get('wall_time', float('nan')):.0f} s "
-        f"of training, stage {best.get('stage', '?')}, result {best.get('results', {})})",
+        (
+            f"- Shipped model: `{Path(model)}` (selected by the periodic held-out evaluation: "
+            f"{best.get('env_steps', '?')} env steps, {best.get('wall_time', float('nan')):.0f}"
+            f" s of training, stage {best.get('stage', '?')}, result {best.get('results', {})})"
+            if best
+            else f"- Shipped model: `{Path(model)}` (the run's checkpoint when it was stopped)"
+        ),
         f"- Run length when shipped: {state.get('num_timesteps', '?')} env steps (options), "
         f"{state.get('n_updates', '?')} gradient steps, "
         f"{state.get('wall_time', float('nan')):.0f} s wall time",
@@ -167,11 +171,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--speed", type=float, default=0.0)
     p.add_argument("--out", default=None)
+    p.add_argument(
+        "--results",
+        default=None,
+        help="reuse evaluation results (JSON written by --out, merged in order) instead of "
+        "evaluating again; several files separated by commas",
+    )
+    p.add_argument("--ship", metavar="NAME", default=None, help="install as NAME with a card")
+    p.add_argument("--run-dir", default=None, help="the training run folder (with --ship)")
+    p.add_argument("--command", default="", help="the training command (with --ship)")
+    p.add_argument("--notes", default=None, help="Markdown file appended to the card")
     a = p.parse_args(argv)
-    res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed)
+    if a.ship and not a.run_dir:
+        p.error("--ship needs --run-dir (the training run folder)")
+    if a.results:
+        res: dict[str, dict[str, float]] = {}
+        for f in a.results.split(","):
+            res.update(json.loads(Path(f).read_text()))
+    else:
+        res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed)
     print(table(res))
     if a.out:
         Path(a.out).write_text(json.dumps(res, indent=1))
+    if a.ship:
+        notes = Path(a.notes).read_text() if a.notes else ""
+        dst = ship(a.run_dir, a.checkpoint, a.ship, a.command, res, notes)
+        print(f"shipped {dst}")
     return 0
 
 
