@@ -304,11 +304,20 @@ def run_harness(
     )
     bar = _Progress(progress, summary.total, skipped, desc)
 
-    def record(res: EpisodeResult, run: PlannerRun) -> None:
-        store.append(res, run.provenance)
+    # The episode being recorded: if Ctrl-C lands after the store took it but before the
+    # counters did, the summary counts it from the store afterwards (the store is the truth).
+    pending: list[tuple[EpisodeResult, PlannerRun]] = []
+
+    def count(res: EpisodeResult, run: PlannerRun) -> None:
         summary.ran += 1
         summary.failed += res.error is not None or any(r.error for r in res.robots)
         summary.episode_wall_s.setdefault(run.planner, []).append(res.wall_s)
+
+    def record(res: EpisodeResult, run: PlannerRun) -> None:
+        pending[:] = [(res, run)]
+        store.append(res, run.provenance)
+        count(res, run)
+        pending.clear()
         bar.update(summary.failed)
 
     try:
@@ -320,6 +329,11 @@ def run_harness(
             ex.run(todo, runner, record, summary, n_workers)
     except KeyboardInterrupt:
         summary.interrupted = True
+        if pending:
+            res, run = pending[0]
+            k = res.key
+            if (k.scenario, k.seed, k.episode) in store.done_episodes(k.planner, k.follower):
+                count(res, run)
     finally:
         bar.close()
         summary.wall_s = time.perf_counter() - t0

@@ -196,6 +196,22 @@ class TestHarness:
         assert set(executions(log).values()) == {1}
         assert len(executions(log)) == 24
 
+    def test_ctrl_c_after_a_store_append_is_counted(self, tmp_path: Path) -> None:
+        """Ctrl-C landing between the store's append and the counters: the summary still
+        agrees with the store (it used to undercount by one)."""
+        m = build_manifest(["a"], 6, seed=1)
+
+        class InterruptingStore(EpisodeStore):
+            def append(self, result: object, provenance: object) -> None:
+                super().append(result, provenance)  # type: ignore[arg-type]
+                if self.count() == 3:
+                    raise KeyboardInterrupt
+
+        with InterruptingStore(tmp_path / "s.sqlite") as st:
+            s = run_harness(m, runs("p"), st, FakeRunner(), workers=0, progress=False)
+            assert s.interrupted and st.count() == 3
+            assert (s.ran, s.failed, len(s.episode_wall_s["p"])) == (3, 0, 3)
+
     def test_pool_matches_in_process(self, tmp_path: Path) -> None:
         m = build_manifest(["a", "b"], 4, seed=2)
         fr = FakeRunner()
