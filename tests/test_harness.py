@@ -23,7 +23,7 @@ from navkit.evaluation.compare_cli import (
 )
 from navkit.evaluation.harness import WORKER_DIED, PlannerRun, pending_keys, run_harness
 from navkit.evaluation.manifest import build_manifest, episode_seed
-from navkit.evaluation.provenance import collect_provenance
+from navkit.evaluation.provenance import Provenance, collect_provenance
 from navkit.evaluation.store import (
     ERROR_OUTCOME,
     EpisodeResult,
@@ -202,8 +202,8 @@ class TestHarness:
         m = build_manifest(["a"], 6, seed=1)
 
         class InterruptingStore(EpisodeStore):
-            def append(self, result: object, provenance: object) -> None:
-                super().append(result, provenance)  # type: ignore[arg-type]
+            def append(self, result: EpisodeResult, provenance: Provenance) -> None:
+                super().append(result, provenance)
                 if self.count() == 3:
                     raise KeyboardInterrupt
 
@@ -287,7 +287,7 @@ KILL_SCRIPT = """
 import sys
 from navkit.evaluation.harness import PlannerRun, run_harness
 from navkit.evaluation.manifest import build_manifest
-from navkit.evaluation.provenance import collect_provenance
+from navkit.evaluation.provenance import Provenance, collect_provenance
 from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.testing import FakeRunner
 
