@@ -22,9 +22,11 @@ ppo:
   batch_size: 512
   n_epochs: 3
   learning_rate: 0.0003
+  gamma: 0.999               # 0.99 froze: 300 discounted time penalty for standing still < 700
+                             # for a collision, so v = 0 won (docs/NOTES.md); a 30-min run stopped
   log_std_init: -0.5
 eval_every: 150000
 eval_episodes: 20
 eval_families: [static16, dyn4x4]
 checkpoint_every: 50000
-max_wall_s: 5400          # 90 min wall on the shared 2-core machine
+max_wall_s: 4200          # 70 min wall on the shared 2-core machine (what the session left)

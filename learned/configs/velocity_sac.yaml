@@ -22,11 +22,11 @@ sac:
   train_freq: 1             # per env: with 4 envs, 4 env steps per gradient step
   gradient_steps: 1
   learning_rate: 0.0003
-  gamma: 0.99
+  gamma: 0.999              # 0.99 makes standing still cheaper than a collision (docs/NOTES.md)
   tau: 0.005
   ent_coef: auto
 eval_every: 50000
 eval_episodes: 20
 eval_families: [static4, static16]
 checkpoint_every: 50000
-max_wall_s: 5400          # 90 min wall on the shared 2-core machine
+max_wall_s: 4200          # 70 min wall on the shared 2-core machine (what the session left)
