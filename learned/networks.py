@@ -87,12 +87,20 @@ def policy_kwargs(
     net_arch: tuple[int, ...] = (128, 128),
     share_features_extractor: bool = False,
     channels: tuple[int, int, int] = (16, 32, 32),
+    fused_adam: bool = True,
 ) -> dict[str, Any]:
-    """``policy_kwargs`` for SB3 SAC's ``MultiInputPolicy`` with this extractor."""
-    return {
+    """``policy_kwargs`` for SB3 SAC's ``MultiInputPolicy`` with this extractor.
+
+    ``fused_adam``: torch's fused CPU Adam (one kernel over all parameters instead of a
+    dozen ops per tensor): a SharedEncoderSAC gradient step at batch 64 took 25.5 ms instead
+    of 29.4 ms (median of 150 interleaved steps, 1 thread, shared machine)."""
+    kw: dict[str, Any] = {
         "features_extractor_class": PathRLExtractor,
         "features_extractor_kwargs": {"features_dim": features_dim, "channels": channels},
         "net_arch": list(net_arch),
         "share_features_extractor": share_features_extractor,
         "normalize_images": False,
     }
+    if fused_adam:
+        kw["optimizer_kwargs"] = {"fused": True}
+    return kw
