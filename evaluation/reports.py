@@ -438,7 +438,12 @@ def table_markdown(
                 cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
                 lines.append("| " + " | ".join(cells) + " |")
                 if paper:
-                    verdicts.append(f"{label} on {s}: not available ({why}).")
+                    # The reason is listed once under "Not available"; repeat only others.
+                    listed = pspec in av.missing
+                    verdicts.append(
+                        f"{label} on {s}: not available"
+                        + (" (see *Not available*)." if listed else f" ({why}).")
+                    )
                 continue
             cells = [SCEN_LABELS.get(s, s), label, str(r.n)]
             for c in spec.columns:
