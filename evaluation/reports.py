@@ -906,6 +906,7 @@ def build_reports(
         "speed_episodes": speed_eps,
         "long_episodes": long_eps,
         "experiments": [vars(lg) for lg in logs],
+        "estimated_wall_s": estimate_wall(all_rows, max(1, n_workers), (100, 1000)),
     }
     (out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
     (out / "provenance.json").write_text(json.dumps(prov, indent=2, default=repr) + "\n")
@@ -918,6 +919,32 @@ def build_reports(
         "timing": timing,
         "replay_mismatches": mismatches,
     }
+
+
+def estimate_wall(
+    all_rows: list[tuple[str, list[dict[str, Any]]]], workers: int, sizes: tuple[int, ...]
+) -> dict[str, float]:
+    """Wall time [s] a run of ``--episodes E`` would take for each ``E`` in ``sizes``: the
+    mean stored wall time of an episode of every (table store, planner, scenario) cell times
+    the episodes that cell gets at size ``E`` (E for the main tables, ``max(20, E // 10)``
+    for the long routes), over ``workers``. Cached episodes are what it measures, so the
+    estimate inherits the load of the machine that ran them; the speed sweep is left out."""
+    walls: dict[tuple[str, str, str], dict[tuple[int, int], float]] = {}
+    for store_name, rows in all_rows:
+        for r in rows:
+            w = r.get("wall_s")
+            if w is None or not math.isfinite(float(w)):
+                continue
+            cell = walls.setdefault((store_name, r["planner"], r["scenario"]), {})
+            cell[(int(r["seed"]), int(r["episode"]))] = float(w)  # one per episode
+    out: dict[str, float] = {}
+    for e in sizes:
+        cpu = 0.0
+        for (store_name, _, _), eps in walls.items():
+            n = max(20, e // 10) if store_name == "long" else e
+            cpu += sum(eps.values()) / len(eps) * n
+        out[str(e)] = cpu / workers
+    return out
 
 
 def _write_csv(path: Path, recs: list[dict[str, Any]]) -> None:
@@ -997,7 +1024,13 @@ def _page(
         "config and checkpoint hashes in `provenance.json`.",
         f"- Wall time of this run: {timing['total_wall_s']:.0f} s with {timing['workers']} "
         "worker process(es) (`timing.json`; cached episodes are not rerun, so a second run "
-        "only redraws).",
+        "only redraws)."
+        + "".join(
+            f" Estimated from the stored episode times: {float(v) / 3600:.1f} h for "
+            f"`--episodes {k}`;"
+            for k, v in timing.get("estimated_wall_s", {}).items()
+        ).rstrip(";")
+        + ("." if timing.get("estimated_wall_s") else ""),
         "- Intervals: SUCC Wilson 95 %; CUR, LEN, TIME, delta-theta over successful "
         "episodes and NCOLL over all, BCa bootstrap 95 % of the mean. N counts "
         "robot-episodes (agents8 has 8 robots per episode; its intervals treat them as "

@@ -613,3 +613,21 @@ def test_real_core_same_results_in_pool_and_in_process(tmp_path: Path) -> None:
                 )
             )
     assert out[0] == out[1] and len(out[0]) == 6
+
+
+def test_report_wall_estimate_scales_cached_episode_times() -> None:
+    from navkit.evaluation.reports import estimate_wall
+
+    def rows(planner: str, scen: str, walls: list[float], robots: int = 1) -> list[dict]:
+        return [
+            {"planner": planner, "scenario": scen, "seed": 10 + i, "episode": i, "wall_s": w}
+            for i, w in enumerate(walls)
+            for _ in range(robots)  # robot rows of one episode share its wall time
+        ]
+
+    main = rows("a", "static16", [1.0, 3.0]) + rows("b", "agents8", [10.0], robots=8)
+    lng = rows("a", "long_routes", [4.0])
+    est = estimate_wall([("main", main), ("long", lng)], workers=2, sizes=(100, 1000))
+    # (2 s + 10 s) x E + 4 s x max(20, E // 10), over 2 workers
+    assert est["100"] == pytest.approx((12 * 100 + 4 * 20) / 2)
+    assert est["1000"] == pytest.approx((12 * 1000 + 4 * 100) / 2)
