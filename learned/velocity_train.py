@@ -85,6 +85,10 @@ class SACParams:
 class NetworkParams:
     features_dim: int = 128
     net_arch: tuple[int, ...] = (128, 128)
+    channels: tuple[int, int, int] = (8, 16, 32)
+    """Output channels of the extractor's convolutions: PathRL's (``learned/configs/
+    default.yaml``), as the paper uses one extractor for all methods. The PPO checkpoint
+    shipped in session 1 was trained with (16, 32, 32); its zip keeps its own layout."""
 
 
 def _default_curriculum() -> Curriculum:
@@ -213,6 +217,7 @@ def _policy_kwargs(cfg: VelocityTrainConfig, share: bool) -> dict[str, Any]:
     kw = policy_kwargs(
         features_dim=cfg.network.features_dim,
         net_arch=cfg.network.net_arch,
+        channels=cfg.network.channels,
         share_features_extractor=share,
     )
     return kw
