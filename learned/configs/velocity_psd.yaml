@@ -10,7 +10,9 @@ env:
   families: [static4]
   time_limit: 40.0
   reward_scale: 0.01
-  reward: {time: 3.0}       # per-step penalty (3 per step at 0.6 m/s, scaled with speed)
+  reward: {time: 0.0}       # no per-step penalty: the PPO run learned static4 without one
+                            # (0.83 rolling success at 223k steps); with time 3 this run froze
+                            # (gamma 0.99) or collided at once (gamma 0.999), see docs/NOTES.md
   pedestrian_map: true
 curriculum:
   stages:
@@ -22,11 +24,10 @@ ppo:
   batch_size: 512
   n_epochs: 3
   learning_rate: 0.0003
-  gamma: 0.999               # 0.99 froze: 300 discounted time penalty for standing still < 700
-                             # for a collision, so v = 0 won (docs/NOTES.md); a 30-min run stopped
+  gamma: 0.99
   log_std_init: -0.5
 eval_every: 150000
 eval_episodes: 20
 eval_families: [static16, dyn4x4]
 checkpoint_every: 50000
-max_wall_s: 4200          # 70 min wall on the shared 2-core machine (what the session left)
+max_wall_s: 3600          # 60 min wall on the shared 2-core machine (what the session left)
