@@ -184,7 +184,8 @@ def check_store_consistency(store: EpisodeStore, runs: Sequence[PlannerRun]) -> 
         if other:
             raise StoreError(
                 f"store {store.path}: {sum(other.values())} stored episodes of {r.planner!r} "
-                f"were made with another configuration (config hash {sorted(other)}, now "
+                f"were made with another configuration or checkpoint (config hash "
+                f"{sorted(other)}, now "
                 f"{r.provenance.config_hash}); use another --out or delete the store"
             )
 

@@ -124,11 +124,23 @@ def collect_provenance(planner: Any, follower: Any, extra_config: Any = None) ->
     """Provenance for records of ``planner`` driven with ``follower``.
 
     ``config_hash`` covers the planner's and follower's resolved configs (defaults included,
-    so a changed default changes it) plus ``extra_config`` (e.g. the robot config).
+    so a changed default changes it), ``extra_config`` (e.g. the robot config) and, for
+    planners that load weights, the checkpoint hash: a retrained model at the same path is
+    another configuration, so stored episodes of the old one are never taken for its own.
     """
     deps = dependency_versions()
     commit, dirty = git_state()
     pc, fc = config_mapping(planner), config_mapping(follower)
+    ck = checkpoint_hash(planner)
+    identity: dict[str, Any] = {
+        "planner": type(planner).__qualname__,
+        "planner_config": pc,
+        "follower": type(follower).__qualname__,
+        "follower_config": fc,
+        "extra": extra_config,
+    }
+    if ck is not None:  # planners without weights keep the hashes they always had
+        identity["checkpoint"] = ck
     return Provenance(
         navkit_version=deps.get("navkit"),
         git_commit=commit,
@@ -138,14 +150,6 @@ def collect_provenance(planner: Any, follower: Any, extra_config: Any = None) ->
         dependencies=deps,
         planner_config=pc,
         follower_config=fc,
-        config_hash=stable_hash(
-            {
-                "planner": type(planner).__qualname__,
-                "planner_config": pc,
-                "follower": type(follower).__qualname__,
-                "follower_config": fc,
-                "extra": extra_config,
-            }
-        ),
-        checkpoint_hash=checkpoint_hash(planner),
+        config_hash=stable_hash(identity),
+        checkpoint_hash=ck,
     )

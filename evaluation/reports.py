@@ -358,6 +358,14 @@ def _run(
     log = ExperimentLog(name, episodes)
     if not runs or not scenarios:
         return log
+    for r in runs:  # the cache is only valid for the planner's current config and weights
+        n = store.drop_other_configs(r.planner, r.follower, r.provenance.config_hash)
+        if n:
+            print(
+                f"reports: {name}: {n} cached robot-episodes of {r.planner!r} came from "
+                "another configuration or checkpoint; running them again",
+                file=sys.stderr,
+            )
     m = build_manifest(list(scenarios), episodes, seed)
     s = run_harness(
         m,

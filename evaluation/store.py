@@ -303,6 +303,21 @@ class EpisodeStore:
         )
         return {str(h): int(n) for h, n in cur}
 
+    def drop_other_configs(self, planner: str, follower: str, config_hash: str) -> int:
+        """Delete the rows of ``planner``/``follower`` made with a config hash other than
+        ``config_hash``; returns how many robot-episode rows went. For caches (``make
+        reports``) whose planner was reconfigured or retrained; ``navkit compare`` refuses
+        such a store instead (:func:`navkit.evaluation.compare_cli.check_store_consistency`)."""
+        if self.readonly:
+            raise StoreError(f"store {self.path}: opened read-only")
+        with self._conn:
+            cur = self._conn.execute(
+                "DELETE FROM episodes WHERE planner=? AND follower=? AND provenance_id IN "
+                "(SELECT id FROM provenance WHERE config_hash != ?)",
+                (planner, follower, config_hash),
+            )
+        return int(cur.rowcount)
+
     def iter_rows(self, planners: Sequence[str] | None = None) -> Iterator[dict[str, Any]]:
         """Every row as a dict: key columns, outcome, success, error, ``metrics`` (dict),
         latency stats, ``latencies`` (float32 array [s]) and provenance fields."""

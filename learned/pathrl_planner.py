@@ -20,6 +20,7 @@ differs from what this planner builds raises :class:`CheckpointMismatchError` na
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 from collections import deque
@@ -144,6 +145,13 @@ class PathRLPlanner(Planner):
         self.safety = (
             cfg.safety_distance if cfg.safety_distance >= 0 else self.env_config.safety_distance
         )
+
+    @functools.cached_property
+    def checkpoint_hash(self) -> str:
+        """Hash of the weights and their metadata (provenance of evaluation records)."""
+        from navkit.digest import files_digest
+
+        return files_digest([self.checkpoint, metadata_path(self.checkpoint)])
 
     # -- observation ---------------------------------------------------------------------
     def _frame(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:

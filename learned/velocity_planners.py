@@ -21,6 +21,7 @@ slower than with 1 when the cores were busy (OpenMP spin-waiting); 0 leaves torc
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 from dataclasses import dataclass
@@ -174,6 +175,14 @@ class VelocityPolicyPlanner(Planner):
         self._hist: FrameHistory | None = None
         self._first = True
         self._n = SensorConfig().costmap_size
+
+    @functools.cached_property
+    def checkpoint_hash(self) -> str:
+        """Hash of ``model.zip`` and ``env_config.json`` (provenance of evaluation records)."""
+        from navkit.digest import files_digest
+
+        folder = self.policy.path
+        return files_digest([folder / "model.zip", folder / "env_config.json"])
 
     def _reset(self, ctx: PlannerContext) -> None:
         self._hist = FrameHistory(self.policy.env_config, SensorConfig(), ctx.robot)

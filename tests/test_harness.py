@@ -631,3 +631,23 @@ def test_report_wall_estimate_scales_cached_episode_times() -> None:
     # (2 s + 10 s) x E + 4 s x max(20, E // 10), over 2 workers
     assert est["100"] == pytest.approx((12 * 100 + 4 * 20) / 2)
     assert est["1000"] == pytest.approx((12 * 1000 + 4 * 100) / 2)
+
+
+def test_a_new_checkpoint_is_a_new_configuration(tmp_path: Path) -> None:
+    """Retrained weights at the same path change the config hash (planners without weights
+    keep theirs), and a report cache drops the old model's episodes instead of reusing them."""
+
+    class Learned:
+        def __init__(self, weights: str) -> None:
+            self.checkpoint_hash = weights
+
+    a, b = collect_provenance(Learned("w1"), object()), collect_provenance(Learned("w2"), object())
+    assert a.config_hash != b.config_hash and a.checkpoint_hash == "w1"
+    assert collect_provenance(object(), object()).config_hash == PROV.config_hash
+    m = build_manifest(["a"], 3, seed=1)
+    with EpisodeStore(tmp_path / "s.sqlite") as st:
+        run_harness(m, [PlannerRun("p", "f", a)], st, FakeRunner(), workers=0, progress=False)
+        run_harness(m, [PlannerRun("q", "f", a)], st, FakeRunner(), workers=0, progress=False)
+        assert st.drop_other_configs("p", "f", a.config_hash) == 0
+        assert st.drop_other_configs("p", "f", b.config_hash) == 3
+        assert st.done_episodes("p", "f") == set() and len(st.done_episodes("q", "f")) == 3

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import pathlib
 from pathlib import Path
 
 import gymnasium as gym
@@ -340,3 +341,23 @@ def test_shipped_checkpoint_loads_with_its_metadata() -> None:
     assert (DEFAULT_CHECKPOINT.parent / "pathrl_default.md").exists()
     p = PathRLPlanner()
     assert p.checkpoint == DEFAULT_CHECKPOINT and p.speed == 0.6 and p.safety == 0.1
+
+
+def test_planner_checkpoint_hash_tracks_the_files(tmp_path: pathlib.Path) -> None:
+    import shutil
+
+    from navkit.evaluation.provenance import collect_provenance
+    from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner, metadata_path
+
+    from navkit.digest import files_digest
+
+    cp = tmp_path / "m.zip"
+    shutil.copyfile(DEFAULT_CHECKPOINT, cp)
+    shutil.copyfile(metadata_path(DEFAULT_CHECKPOINT), metadata_path(cp))
+    p = PathRLPlanner(checkpoint=str(cp))
+    h = p.checkpoint_hash
+    assert len(h) == 16 and h == files_digest([cp, metadata_path(cp)])
+    assert collect_provenance(p, None).checkpoint_hash == h
+    with metadata_path(cp).open("a") as fh:
+        fh.write("\n")  # any change to the files changes the hash
+    assert files_digest([cp, metadata_path(cp)]) != h
