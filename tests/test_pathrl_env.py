@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import pathlib
 from pathlib import Path
 
 import gymnasium as gym
@@ -343,7 +342,7 @@ def test_shipped_checkpoint_loads_with_its_metadata() -> None:
     assert p.checkpoint == DEFAULT_CHECKPOINT and p.speed == 0.6 and p.safety == 0.1
 
 
-def test_planner_checkpoint_hash_tracks_the_files(tmp_path: pathlib.Path) -> None:
+def test_planner_checkpoint_hash_tracks_the_files(tmp_path: Path) -> None:
     import shutil
 
     from navkit.evaluation.provenance import collect_provenance
