@@ -55,11 +55,23 @@ class CheckpointMismatchError(NavkitError):
 @dataclass(frozen=True)
 class PathRLPlannerConfig:
     checkpoint: str = ""
-    """Path of a ``model.zip`` ('' = the shipped default checkpoint)."""
+    """Path of a ``model.zip``, or the name of a shipped one (``stage1`` ->
+    ``learned/checkpoints/pathrl_stage1.zip``); '' = the shipped default checkpoint."""
     speed: float = 0.0
     """Path speed [m/s]; 0 = the speed the checkpoint was trained with."""
     safety_distance: float = -1.0
     """Replan when the footprint clearance drops below this [m]; < 0 = as in training."""
+
+
+def resolve_checkpoint(spec: str) -> Path:
+    """The file a ``checkpoint`` option names: '' -> the shipped default; a bare name with a
+    shipped ``pathrl_<name>.zip`` -> that file; anything else -> the path as given."""
+    if not spec:
+        return DEFAULT_CHECKPOINT
+    named = CHECKPOINT_DIR / f"pathrl_{spec}.zip"
+    if "/" not in spec and not spec.endswith(".zip") and named.exists():
+        return named
+    return Path(spec)
 
 
 def metadata_path(checkpoint: Path) -> Path:
@@ -111,7 +123,7 @@ class PathRLPlanner(Planner):
         import torch
         from navkit.learned.sac import SharedEncoderSAC
 
-        cp = Path(self.config.checkpoint) if self.config.checkpoint else DEFAULT_CHECKPOINT
+        cp = resolve_checkpoint(self.config.checkpoint)
         if not cp.exists():
             raise ConfigError(f"pathrl: checkpoint {str(cp)!r} does not exist")
         meta_p = metadata_path(cp)

@@ -61,7 +61,8 @@ class MissingCheckpointError(NavkitError):
 @dataclass(frozen=True)
 class VelocityPlannerConfig:
     checkpoint: str = ""
-    """Checkpoint folder (model.zip + env_config.json); empty: the shipped one."""
+    """Checkpoint folder (model.zip + env_config.json), or the name of a shipped one
+    (``speed02`` -> ``learned/checkpoints/<algo>_speed02/``); empty: the shipped one."""
     deterministic: bool = True
     """Use the policy's mean action (evaluation); False samples."""
     torch_threads: int = 1
@@ -101,6 +102,9 @@ def load_policy(
 ) -> LoadedPolicy:
     """Load and check a velocity checkpoint of ``algo`` (see module docstring)."""
     path = Path(checkpoint) if checkpoint else CHECKPOINT_ROOT / algo
+    named = CHECKPOINT_ROOT / f"{algo}_{checkpoint}"
+    if checkpoint and "/" not in str(checkpoint) and not path.exists() and named.is_dir():
+        path = named  # a shipped named checkpoint, e.g. ppo:checkpoint=speed02
     model_file = path / "model.zip" if path.is_dir() or not path.suffix else path
     folder = model_file.parent
     rec_file = folder / "env_config.json"

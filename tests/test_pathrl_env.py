@@ -360,3 +360,19 @@ def test_planner_checkpoint_hash_tracks_the_files(tmp_path: Path) -> None:
     with metadata_path(cp).open("a") as fh:
         fh.write("\n")  # any change to the files changes the hash
     assert files_digest([cp, metadata_path(cp)]) != h
+
+
+def test_checkpoint_option_resolves_shipped_names() -> None:
+    from navkit.learned.pathrl_planner import (
+        CHECKPOINT_DIR,
+        DEFAULT_CHECKPOINT,
+        PathRLPlanner,
+        resolve_checkpoint,
+    )
+
+    assert resolve_checkpoint("") == DEFAULT_CHECKPOINT
+    assert resolve_checkpoint("stage1") == CHECKPOINT_DIR / "pathrl_stage1.zip"
+    assert resolve_checkpoint("runs/x/model.zip") == Path("runs/x/model.zip")
+    assert PathRLPlanner(checkpoint="stage1").checkpoint == CHECKPOINT_DIR / "pathrl_stage1.zip"
+    with pytest.raises(ConfigError, match="'nonexistent' does not exist"):
+        PathRLPlanner(checkpoint="nonexistent")
