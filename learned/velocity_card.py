@@ -41,6 +41,16 @@ def _fmt(x: Any, nd: int = 3) -> str:
     return f"{x:.{nd}f}" if isinstance(x, float) else str(x)
 
 
+def _curriculum_line(cur: dict[str, Any]) -> str:
+    recent = list(cur.get("recent", []))
+    rate = f"{sum(recent) / len(recent):.2f}" if recent else "-"
+    return (
+        f"- Curriculum at the end: stage index {cur.get('stage_index', '?')}, "
+        f"{cur.get('episodes_in_stage', '?')} episodes in that stage, rolling training "
+        f"success {rate} over its last {len(recent)} episodes (stochastic policy)."
+    )
+
+
 def _events(run: Path) -> list[dict[str, Any]]:
     p = run / "events.jsonl"
     if not p.exists():
@@ -76,7 +86,7 @@ def render_card(
         f"{grads / wall:.1f} gradient steps/s (collection, updates, evaluation and "
         f"checkpointing included); last segment {rec.get('segment_env_steps_per_s')} env "
         "steps/s.",
-        f"- Curriculum at the end: `{json.dumps(rec.get('curriculum', {}))}`.",
+        _curriculum_line(rec.get("curriculum", {})),
     ]
     evs = _events(run)
     promos = [e for e in evs if "promotion" in e]
