@@ -209,3 +209,14 @@ register_planner(
     "navkit.learned.velocity_planners:PPOPlanner",
     "PPO velocity policy (Chen et al. 2020 style), direct commands (shipped checkpoint)",
 )
+register_planner(
+    "sac",
+    "navkit.learned.velocity_planners:SACPlanner",
+    "SAC velocity policy (Haarnoja et al. 2018), direct commands (shipped checkpoint)",
+)
+register_planner(
+    "psd",
+    "navkit.learned.velocity_planners:PSDPlanner",
+    "PSD-style velocity policy with a pedestrian map (Yao et al. 2021), direct commands "
+    "(shipped checkpoint)",
+)
