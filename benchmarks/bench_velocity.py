@@ -6,7 +6,7 @@ Prints median and p95 over repetitions of:
   fixed cruising action (scene generation at resets included);
 * PPO training env steps/s including its updates (SubprocVecEnv, the shipped config's
   n_envs / n_steps / batch / epochs, shortened rollouts), and the update cost per sample;
-* SAC gradient steps/s (SharedEncoderSAC, batch 256, the lean extractor);
+* SAC gradient steps/s (SharedEncoderSAC, the shipped config's batch, the lean extractor);
 * planner decision latency (``ppo`` planner, batch-1 policy forward + frame history).
 
 Usage: ``.venv/bin/python benchmarks/bench_velocity.py [--reps 5] [--quick]``. The machine
@@ -157,7 +157,10 @@ def main() -> None:
         rates, ups = bench_ppo(a.reps, "ppo", 1 if a.quick else 2, n_envs=n)
         print(f"PPO env steps/s incl. updates, {n} envs:  {_stats(rates)}")
     sac = bench_sac(a.reps, 20 if a.quick else 50)
-    print(f"SAC gradient steps/s (batch 256):       {_stats(sac)}")
+    from navkit.learned.velocity_train import load_config
+
+    b = load_config(None, "sac").sac.batch_size
+    print(f"SAC gradient steps/s (batch {b}):       {_stats(sac)}")
     lat = bench_planner(200)
     print(f"load average during the run: {os.getloadavg()}")
     print(
