@@ -1033,12 +1033,16 @@ def _page(
         f"- Wall time of this run: {timing['total_wall_s']:.0f} s with {timing['workers']} "
         "worker process(es) (`timing.json`; cached episodes are not rerun, so a second run "
         "only redraws)."
-        + "".join(
-            f" Estimated from the stored episode times: {float(v) / 3600:.1f} h for "
-            f"`--episodes {k}`;"
-            for k, v in timing.get("estimated_wall_s", {}).items()
-        ).rstrip(";")
-        + ("." if timing.get("estimated_wall_s") else ""),
+        + (
+            " Estimated from the stored episode times: "
+            + ", ".join(
+                f"{float(v) / 3600:.1f} h for `--episodes {k}`"
+                for k, v in timing["estimated_wall_s"].items()
+            )
+            + "."
+            if timing.get("estimated_wall_s")
+            else ""
+        ),
         "- Intervals: SUCC Wilson 95 %; CUR, LEN, TIME, delta-theta over successful "
         "episodes and NCOLL over all, BCa bootstrap 95 % of the mean. N counts "
         "robot-episodes (agents8 has 8 robots per episode; its intervals treat them as "
