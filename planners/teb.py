@@ -233,7 +233,13 @@ def _chord(phi: Any) -> Any:
 
 
 class TebOcp:
-    """The band's optimal-control problem, built once (module docstring)."""
+    """The band's optimal-control problem, built once (module docstring).
+
+    Immutable once built (every solve gets all its inputs), so copies share it: a deep copy
+    of a planner (one per robot in self-play) keeps the same compiled functions."""
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> TebOcp:
+        return self
 
     def __init__(self, robot: RobotConfig, cfg: TebConfig, offsets: FloatArray) -> None:
         import casadi as ca
@@ -431,7 +437,6 @@ class TebPlanner(Planner):
         super().__init__(config, **options)
         self.oracle = self.config.oracle
         self._ocp: TebOcp | None = None
-        self._ocp_key: tuple[Any, ...] | None = None
 
     # -- episode -------------------------------------------------------------------------
     def _reset(self, ctx: PlannerContext) -> None:
@@ -439,10 +444,7 @@ class TebPlanner(Planner):
         cfg = self.config
         self.robot = robot
         self.offsets, self.disc_r = footprint_discs(robot, cfg.n_discs)
-        key = (robot, cfg)
-        if self._ocp is None or self._ocp_key != key:
-            self._ocp = _built_ocp(robot, cfg)  # the build: once per robot/config/process
-            self._ocp_key = key
+        self._ocp = _built_ocp(robot, cfg)  # the build: once per robot/config/process
         self.walls = bool(ctx.scenario.walls)
         self.memory = ObstacleMemory()
         self.route: Route | None = None
@@ -455,16 +457,6 @@ class TebPlanner(Planner):
         self._fails = 0  # consecutive failed cycles
         self._seed = int(ctx.seed) * 1_000_003 + int(ctx.robot_index)
         self._n_route = 0
-
-    def __deepcopy__(self, memo: dict[int, Any]) -> TebPlanner:
-        # The compiled solver is immutable and shared between copies (one per robot).
-        import copy
-
-        new = object.__new__(type(self))
-        memo[id(self)] = new
-        for k, v in self.__dict__.items():
-            setattr(new, k, v if k == "_ocp" else copy.deepcopy(v, memo))
-        return new
 
     # -- obstacles and route -------------------------------------------------------------
     def _obstacles(self, obs: Observation) -> Obstacles:

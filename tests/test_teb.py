@@ -242,17 +242,18 @@ def test_contract_checker() -> None:
 def test_shared_built_problem_does_not_change_results() -> None:
     """Planners share one built problem per process; an episode is the same whether the
     compiled function is fresh or has already served other episodes."""
-    from navkit.planners.global_route import footprint_discs
-    from navkit.planners.teb import TebOcp, _built_ocp
+    import copy
+
+    from navkit.planners.teb import _built_ocp
 
     sc = make_scenario("static4", 3)
     served = TebPlanner()
     run_episode(make_scenario("static16", 1), served, seed=1, max_steps=30, record_scene=False)
-    a = run_episode(sc, TebPlanner(), seed=3, max_steps=40, record_scene=False)[0]
+    shared = TebPlanner()
+    a = run_episode(sc, shared, seed=3, max_steps=40, record_scene=False)[0]
+    assert shared._ocp is served._ocp and copy.deepcopy(shared)._ocp is shared._ocp
+    _built_ocp.cache_clear()  # the next planner builds its own
     fresh = TebPlanner()
-    robot, cfg = sc.robot, fresh.config
-    fresh._ocp = TebOcp(robot, cfg, footprint_discs(robot, cfg.n_discs)[0])
-    fresh._ocp_key = (robot, cfg)
     b = run_episode(sc, fresh, seed=3, max_steps=40, record_scene=False)[0]
-    assert fresh._ocp is not _built_ocp(robot, cfg) and served._ocp is _built_ocp(robot, cfg)
+    assert fresh._ocp is not served._ocp
     assert np.array_equal(a.states, b.states)

@@ -43,6 +43,7 @@ which the host counts in the episode.
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 import time
 from dataclasses import dataclass
@@ -139,7 +140,13 @@ def lqr_terminal_weight(robot: RobotConfig, cfg: MpcConfig) -> FloatArray:
 
 
 class MpcProblem:
-    """The tracking OCP, built once per robot (module docstring)."""
+    """The tracking OCP, built once per robot (module docstring).
+
+    Immutable once built (every solve gets all its inputs), so copies share it: a deep copy
+    of a follower (one per robot in self-play) keeps the same compiled function."""
+
+    def __deepcopy__(self, memo: dict[int, Any]) -> MpcProblem:
+        return self
 
     def __init__(self, robot: RobotConfig, cfg: MpcConfig, P: FloatArray | None) -> None:
         import casadi as ca
@@ -299,6 +306,14 @@ class MpcProblem:
         )
 
 
+@functools.lru_cache(maxsize=8)
+def _built_problem(robot: RobotConfig, cfg: MpcConfig) -> MpcProblem:
+    """The OCP built for ``(robot, cfg)``, shared by every follower in the process (the
+    harness builds a fresh follower per episode; :class:`MpcProblem` is immutable)."""
+    P = lqr_terminal_weight(robot, cfg) if cfg.lqr_terminal else None
+    return MpcProblem(robot, cfg, P)
+
+
 class MpcFollower(Follower):
     """Kinematic-bicycle MPC that tracks a path or a timed trajectory (module docstring)."""
 
@@ -308,26 +323,11 @@ class MpcFollower(Follower):
     def __init__(self, config: Any = None, **options: Any) -> None:
         super().__init__(config, **options)
         self._problem: MpcProblem | None = None
-        self._problem_key: Any = None
         self.stats: dict[str, int] = {"solves": 0, "failures": 0, "brakes": 0}
         self.last_info: dict[str, Any] = {}
 
-    def __deepcopy__(self, memo: dict[int, Any]) -> MpcFollower:
-        # The compiled solver is immutable and shared between copies (one per robot).
-        import copy
-
-        new = object.__new__(type(self))
-        memo[id(self)] = new
-        for k, v in self.__dict__.items():
-            setattr(new, k, v if k == "_problem" else copy.deepcopy(v, memo))
-        return new
-
     def _reset(self, robot: RobotConfig) -> None:
-        key = (robot, self.config)
-        if self._problem is None or self._problem_key != key:
-            P = lqr_terminal_weight(robot, self.config) if self.config.lqr_terminal else None
-            self._problem = MpcProblem(robot, self.config, P)
-            self._problem_key = key
+        self._problem = _built_problem(robot, self.config)  # once per robot/config/process
         self.stats = {"solves": 0, "failures": 0, "brakes": 0}
         self.last_info = {}
         self._sol: tuple[FloatArray, FloatArray, FloatArray] | None = None
