@@ -23,6 +23,19 @@ We use ``H_MAX = 0.054`` m, 1.5 % below it (worst case 4.94 1/m). ``tests/test_b
 checks the bound on a dense action sample plus the box vertices and that ``h_max = 0.056``
 already violates it.
 
+Second-difference action map (``action_map="second_difference"``). The box above is a
+small part of the feasible set: it caps the turn of one path at about 39 degrees, so an
+obstacle that appears straight ahead at 0.5 m is hard to miss at 0.6 m/s. Since
+``y''(t) = 6 [(1-t) s1 + t s2]`` is linear in ``t`` with the second differences
+``s1 = h2 - 2 h1`` and ``s2 = h3 - 2 h2 + h1`` of the lateral offsets (``h0 = 0``), and the
+denominator is at least ``(3d)^3``, every path satisfies
+``max_t k(t) <= 18 d max(|s1|, |s2|) / (27 d^3) = 2 s_max / (3 d^2)`` whatever ``h1``. The
+map ``h1 = a1 h_max``, ``s1 = a2 s_max``, ``s2 = a3 s_max`` (a parallelotope in ``h``, still
+three lateral offsets and still odd, so mirroring an action mirrors the path) is therefore
+feasible with ``S_MAX = 0.13`` m: ``2 * 0.13 / (3 d^2) = 4.875 <= 5`` 1/m, the analytic bound
+``tests/test_bezier.py`` checks. It reaches ``h3 = 0.55`` m and an end heading of 67 degrees,
+with ``h1`` (the start tangent, as in the box) kept within ``h_max``.
+
 Rewards (paper, "Reward Function"): ``r_curvature = -eps1 * sum_{i=0..N} k(i/N)`` with
 ``N = 100`` and ``eps1 = 0.4``; ``r_straight = eps2 * (L_min - L)`` with ``eps2 = 200`` and
 ``L_min = 3 d = 0.4`` m the length of the straight path (the shortest path in the box); the
@@ -33,6 +46,7 @@ from __future__ import annotations
 
 import itertools
 import math
+from typing import Literal
 
 import numpy as np
 from scipy.optimize import minimize
@@ -47,6 +61,12 @@ N_CTRL: int = 3
 H_MAX: float = 0.054
 """Lateral range ``h_max`` [m] of the control points: every path in the action box has
 curvature <= 5 1/m (the default robot's limit); see the module docstring."""
+S_MAX: float = 0.13
+"""Second-difference range ``s_max`` [m] of the ``second_difference`` action map: every path
+has curvature <= ``2 s_max / (3 d^2)`` = 4.875 1/m; see the module docstring."""
+ACTION_MAPS: tuple[str, ...] = ("box", "second_difference")
+"""Known maps from the normalised action to the lateral offsets."""
+ActionMap = Literal["box", "second_difference"]
 N_CURVATURE: int = 100
 """``N``: the curvature sum runs over ``t = i / N``, ``i = 0..N``."""
 LENGTH_SAMPLES: int = 1000
@@ -62,14 +82,34 @@ def _check_action(action: FloatArray) -> FloatArray:
     return a
 
 
-def control_points(action: FloatArray, h_max: float = H_MAX, d: float = D_LONG) -> FloatArray:
+def lateral_offsets(
+    a: FloatArray, h_max: float = H_MAX, action_map: str = "box", s_max: float = S_MAX
+) -> FloatArray:
+    """Lateral offsets ``(h1, h2, h3)`` [m] of a clipped action under ``action_map``."""
+    if action_map == "box":
+        return a * h_max
+    if action_map == "second_difference":
+        h1 = a[0] * h_max
+        h2 = 2.0 * h1 + a[1] * s_max
+        h3 = 2.0 * h2 - h1 + a[2] * s_max
+        return np.array([h1, h2, h3])
+    raise ConfigError(f"action_map: unknown {action_map!r}; known: {list(ACTION_MAPS)}")
+
+
+def control_points(
+    action: FloatArray,
+    h_max: float = H_MAX,
+    d: float = D_LONG,
+    action_map: str = "box",
+    s_max: float = S_MAX,
+) -> FloatArray:
     """The four Bézier control points ``(4, 2)`` [m] in the robot frame for ``action``.
 
     The action is clipped to ``[-1, 1]`` (SAC's squashed output already is)."""
     a = np.clip(_check_action(action), -1.0, 1.0)
     pts = np.zeros((N_CTRL + 1, 2))
     pts[1:, 0] = d * np.arange(1, N_CTRL + 1)
-    pts[1:, 1] = a * h_max
+    pts[1:, 1] = lateral_offsets(a, h_max, action_map, s_max)
     return pts
 
 
@@ -121,9 +161,17 @@ def world_poses(ctrl: FloatArray, pose: FloatArray, samples: int = 41) -> FloatA
     return out
 
 
-def max_curvature(action: FloatArray, h_max: float = H_MAX, samples: int = 401) -> float:
+def max_curvature(
+    action: FloatArray, h_max: float = H_MAX, samples: int = 401, action_map: str = "box"
+) -> float:
     """Largest curvature [1/m] along the path of ``action`` (dense ``t`` grid)."""
-    return float(curvature(control_points(action, h_max), np.linspace(0, 1, samples)).max())
+    ctrl = control_points(action, h_max, action_map=action_map)
+    return float(curvature(ctrl, np.linspace(0, 1, samples)).max())
+
+
+def second_difference_bound(s_max: float = S_MAX, d: float = D_LONG) -> float:
+    """Analytic curvature bound [1/m] of the ``second_difference`` map: ``2 s_max/(3 d^2)``."""
+    return 2.0 * s_max / (3.0 * d * d)
 
 
 def box_max_curvature(h_max: float, grid: int = 11) -> tuple[float, FloatArray]:

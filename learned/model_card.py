@@ -14,48 +14,35 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
-from typing import Any
-
-import numpy as np
 
 
 def evaluate(
     checkpoint: str, families: list[str], episodes: int, first_seed: int = 0, speed: float = 0.0
 ) -> dict[str, dict[str, float]]:
-    """Per family: SUCC, CUR, LEN, TIME, delta_theta, collision, timeout, latency."""
+    """Per family: SUCC, CUR, LEN, TIME, delta_theta, collision, timeout, latency (the card's
+    keys; CUR and delta_theta average over all episodes, see :func:`navkit.heldout.summarise`)."""
     from navkit.learned.pathrl_planner import PathRLPlanner
 
-    from navkit.followers.pure_pursuit import PurePursuit
-    from navkit.metrics import episode_metrics
-    from navkit.scenarios import make_scenario
-    from navkit.sim import run_episode
+    from navkit import heldout
 
     planner = PathRLPlanner(checkpoint=checkpoint, speed=speed)
-    out: dict[str, dict[str, float]] = {}
-    for fam in families:
-        rows: list[dict[str, Any]] = []
-        t0 = time.time()
-        for s in range(first_seed, first_seed + episodes):
-            sc = make_scenario(fam, s)
-            for ep in run_episode(sc, planner, PurePursuit(), seed=s, record_scene=False):
-                rows.append(episode_metrics(ep))
-        ok = [r for r in rows if r["success"]]
-        lat = np.array([r["latency_mean"] for r in rows])
-        out[fam] = {
-            "episodes": len(rows),
-            "SUCC": float(np.mean([r["success"] for r in rows])),
-            "CUR": float(np.mean([r["curvature"] for r in rows])),
-            "LEN": float(np.mean([r["length"] for r in ok])) if ok else float("nan"),
-            "TIME": float(np.mean([r["time"] for r in ok])) if ok else float("nan"),
-            "delta_theta": float(np.mean([r["delta_theta"] for r in rows])),
-            "collision": float(np.mean([r["collision"] for r in rows])),
-            "timeout": float(np.mean([r["outcome"] == "timeout" for r in rows])),
-            "latency_mean_ms": float(lat.mean() * 1e3),
-            "wall_s": time.time() - t0,
+    res = heldout.evaluate(planner, families, episodes, first_seed, planner_id="pathrl")
+    return {
+        fam: {
+            "episodes": r["episodes"],
+            "SUCC": r["SUCC"],
+            "CUR": r["CUR_all"],
+            "LEN": r["LEN"],
+            "TIME": r["TIME"],
+            "delta_theta": r["DTHETA_all"],
+            "collision": r["COLL"],
+            "timeout": r["TIMEOUT"],
+            "latency_mean_ms": r["latency_ms"],
+            "wall_s": r["wall_s"],
         }
-    return out
+        for fam, r in res.items()
+    }
 
 
 def table(results: dict[str, dict[str, float]]) -> str:

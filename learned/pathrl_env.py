@@ -72,7 +72,14 @@ class PathRLEnvConfig:
     frames: Literal["path", "sensor"] = "path"
     """Frame stacking: path-based (the paper's) or the last three control steps."""
     h_max: float = bezier.H_MAX
-    """Lateral range [m] of the control points (see :mod:`navkit.learned.bezier`)."""
+    """Lateral range [m] of the control points (``box``) or of the first one
+    (``second_difference``); see :mod:`navkit.learned.bezier`."""
+    action_map: bezier.ActionMap = "box"
+    """How the normalised action maps to the lateral offsets: ``box`` (``h = a h_max``, the
+    shipped stage-1 and default checkpoints) or ``second_difference`` (sharper feasible
+    turns)."""
+    s_max: float = bezier.S_MAX
+    """Second-difference range [m] of the ``second_difference`` map."""
     safety_distance: float = 0.1
     """Interrupt the option when the footprint clearance falls below this [m]."""
     r_goal: float = 500.0
@@ -103,6 +110,18 @@ class PathRLEnvConfig:
         )
         require(self.speed > 0, "speed", f"must be positive, got {self.speed}")
         require(self.h_max > 0, "h_max", "must be positive")
+        require(
+            self.action_map in bezier.ACTION_MAPS,
+            "action_map",
+            f"unknown {self.action_map!r}; known: {list(bezier.ACTION_MAPS)}",
+        )
+        require(self.s_max > 0, "s_max", "must be positive")
+
+    def control_points(self, action: np.ndarray) -> np.ndarray:
+        """Bézier control points ``(4, 2)`` [m] (robot frame) of ``action`` under this map."""
+        return bezier.control_points(
+            action, self.h_max, action_map=self.action_map, s_max=self.s_max
+        )
         require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
         require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
@@ -129,12 +148,6 @@ def encode_goal(rel: np.ndarray, goal_scale: float) -> np.ndarray:
     """Observation encoding ``(x / scale, y / scale, alpha / pi)`` of a relative goal."""
     out = np.array([rel[0] / goal_scale, rel[1] / goal_scale, rel[2] / math.pi], np.float32)
     return np.clip(out, -10.0, 10.0)
-
-
-def bezier_plan(action: np.ndarray, pose: np.ndarray, h_max: float, speed: float) -> PathPlan:
-    """The world-frame :class:`PathPlan` of ``action`` from ``pose`` at ``speed`` [m/s]."""
-    ctrl = bezier.control_points(action, h_max)
-    return PathPlan(bezier.world_poses(ctrl, pose), speed=speed)
 
 
 class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
@@ -251,7 +264,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if sim is None or sc is None:
             raise ConfigError("PathRLEnv.step called before reset")
         a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
-        ctrl = bezier.control_points(a, cfg.h_max)
+        ctrl = cfg.control_points(a)
         r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
         length = bezier.path_length(ctrl)
         r_str = cfg.eps2 * (3 * bezier.D_LONG - length) if cfg.use_straight else 0.0

@@ -209,7 +209,7 @@ class PathRLPlanner(Planner):
             self._frames.append(self._frame(obs))
         self._last_sensor_time = obs.time
         a = self.act(self._policy_obs())
-        ctrl = bezier.control_points(a, self.env_config.h_max)
+        ctrl = self.env_config.control_points(a)
         st = obs.state
         poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]))
         self.planned_paths.append((obs.time, poses))

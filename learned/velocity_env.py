@@ -43,17 +43,23 @@ al. 2020 (arrival, collision, progress, rotation penalty) with PathRL's terminal
                                                   shipped configs (1 at 0.2 m/s): without
                                                   it PPO's deterministic policy learned to
                                                   stop in front of obstacles and time out
+      - w_stall (and the episode ends)            when the goal came less than 0.25 m
+                                                  closer in the last 5 s; 0 (off) by
+                                                  default, 700 (= the collision) in the
+                                                  PPO config from session 3
 
 with ``d`` the distance [m] from the rear-axle centre to the goal and ``delta`` the applied
 front-wheel angle [rad]. ``info`` carries each term (``r_arrival``, ``r_collision``,
-``r_progress``, ``r_steer``, ``r_steer_change``, ``r_time``), ``is_success``, ``outcome``,
-``family`` and ``clearance``. ``reward_scale`` multiplies the returned reward (the training
-configs use 0.01 so PPO's value targets stay O(1)); ``info`` terms are unscaled.
+``r_progress``, ``r_steer``, ``r_steer_change``, ``r_time``, ``r_stall``), ``is_success``,
+``outcome``, ``family`` and ``clearance``. ``reward_scale`` multiplies the returned reward
+(the training configs use 0.01 so PPO's value targets stay O(1)); ``info`` terms are
+unscaled.
 
-Episodes end on arrival or collision (``terminated``) or at the time limit (``truncated``;
-the scenario's, or ``time_limit`` [s] when positive). Scenario families are sampled per
-episode with the current curriculum stage's weights (:meth:`VelocityEnv.set_stage`, called
-by the training loop with :class:`navkit.learned.curriculum.CurriculumTracker`).
+Episodes end on arrival, collision or (when enabled) a stall (``terminated``) or at the time
+limit (``truncated``; the scenario's, or ``time_limit`` [s] when positive). Scenario
+families are sampled per episode with the current curriculum stage's weights
+(:meth:`VelocityEnv.set_stage`, called by the training loop with
+:class:`navkit.learned.curriculum.CurriculumTracker`).
 
 Training scenes use seeds ``>= seed_offset`` (10,000), so evaluations on seeds
 ``0..seed_offset-1`` are held out. Generating a scene costs about 25 ms (its corridor check)
@@ -67,6 +73,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -107,10 +114,20 @@ class VelocityRewardConfig:
     """Weight [1/rad] of the change of the applied steering angle in one step."""
     time: float = 0.0
     """Penalty per control step."""
+    stall: float = 0.0
+    """Penalty for a stall (0: off). A stall ends the episode (``terminated``, outcome
+    ``stall``): the distance to the goal fell by less than ``stall_distance`` over the last
+    ``stall_window`` seconds. Training only; evaluation runs the scenario's time limit."""
+    stall_window: float = 5.0
+    """Window [s] of the stall test."""
+    stall_distance: float = 0.25
+    """Least progress [m] toward the goal within ``stall_window`` that is not a stall."""
 
     def __post_init__(self) -> None:
-        for name in ("progress", "steer", "steer_free", "steer_change", "time"):
+        for name in ("progress", "steer", "steer_free", "steer_change", "time", "stall"):
             require(getattr(self, name) >= 0, name, "must be >= 0")
+        require(self.stall_window > 0, "stall_window", "must be positive")
+        require(self.stall_distance > 0, "stall_distance", "must be positive")
 
 
 @dataclass(frozen=True)
@@ -414,6 +431,8 @@ class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._history = FrameHistory(self.config, self.sensor, sc.robot)
         self._limit = max(1, round(sc.time_limit / sc.robot.dt))
         self._dist = self._goal_distance()
+        window = max(1, round(self.config.reward.stall_window / sc.robot.dt))
+        self._dist_window: deque[float] = deque([self._dist], maxlen=window + 1)
         obs = self._history.reset_frame(*self._frame())
         return obs, {"family": sc.family, "scenario": sc.name}
 
@@ -460,19 +479,28 @@ class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "r_steer": -rw.steer * max(0.0, abs(st.delta) - rw.steer_free),
             "r_steer_change": -rw.steer_change * abs(st.delta - prev_delta),
             "r_time": -rw.time,
+            "r_stall": 0.0,
         }
         self._dist = dist
+        window = self._dist_window
+        window.append(dist)
         collision = rep.collision[0]
         reached = bool(rep.reached[0]) and collision is None
+        stalled = (
+            rw.stall > 0 and len(window) == window.maxlen and window[0] - dist < rw.stall_distance
+        )
         if collision is not None:
             terms["r_collision"] = rw.collision
             outcome = "collision_" + collision
         elif reached:
             terms["r_arrival"] = rw.arrival
             outcome = "success"
+        elif stalled:
+            terms["r_stall"] = -rw.stall
+            outcome = "stall"
         else:
             outcome = ""
-        terminated = collision is not None or reached
+        terminated = collision is not None or reached or stalled
         truncated = not terminated and sim.steps >= self._limit
         if truncated:
             outcome = "timeout"

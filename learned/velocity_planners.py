@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import functools
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -254,37 +253,10 @@ def evaluate_checkpoint(
     episodes (as the paper and :mod:`navkit.metrics`) ``CUR`` [1/m], ``LEN`` [m], ``TIME`` [s],
     ``DTHETA`` [rad]; ``CUR_all`` and ``DTHETA_all`` average over all episodes (the
     convention of PathRL's model card, :mod:`navkit.learned.model_card`)."""
-    from navkit.metrics import episode_metrics
-    from navkit.scenarios import make_scenario
-    from navkit.sim import run_episode
+    from navkit import heldout
 
     planner = PLANNERS[algo](checkpoint=str(checkpoint or ""))
-    out: dict[str, dict[str, float]] = {}
-    for fam in families:
-        rows = []
-        for k in range(episodes):
-            sc = make_scenario(fam, seed0 + k)
-            ep = run_episode(sc, planner, seed=sc.seed, planner_id=algo, record_scene=False)[0]
-            rows.append(episode_metrics(ep))
-        ok = [r for r in rows if r["success"]]
-
-        def mean(key: str, rs: list[dict[str, Any]]) -> float:
-            return float(np.mean([r[key] for r in rs])) if rs else math.nan
-
-        out[fam] = {
-            "episodes": float(len(rows)),
-            "SUCC": mean("success", rows),
-            "COLL": mean("collision", rows),
-            "TIMEOUT": float(np.mean([r["outcome"] == "timeout" for r in rows])),
-            "CUR": mean("curvature", ok),
-            "LEN": mean("length", ok),
-            "TIME": mean("time", ok),
-            "DTHETA": mean("delta_theta", ok),
-            "CUR_all": mean("curvature", rows),
-            "DTHETA_all": mean("delta_theta", rows),
-            "latency_ms": 1e3 * mean("latency_mean", rows),
-        }
-    return out
+    return heldout.evaluate(planner, families, episodes, seed0, planner_id=algo)
 
 
 def main(argv: list[str] | None = None) -> int:

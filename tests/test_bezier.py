@@ -95,3 +95,37 @@ def test_bad_action_rejected() -> None:
         bezier.control_points(np.zeros(2))
     with pytest.raises(ConfigError, match="finite"):
         bezier.control_points(np.array([0.0, np.nan, 0.0]))
+
+
+def test_second_difference_map_is_feasible_and_tight() -> None:
+    k_robot = RobotConfig().max_curvature
+    bound = bezier.second_difference_bound()
+    assert bound == pytest.approx(2 * bezier.S_MAX / (3 * bezier.D_LONG**2))
+    assert bound <= k_robot
+    rng = np.random.default_rng(2)
+    actions = list(rng.uniform(-1, 1, (3000, 3)))
+    actions += [np.array(v) for v in itertools.product((-1.0, 1.0), repeat=3)]
+    worst = max(bezier.max_curvature(a, action_map="second_difference") for a in actions)
+    assert worst <= bound + 1e-9
+    # h1 = 0 and s1 = s_max: y'(0) = 0 and |y''(0)| = 6 s_max, so k(0) equals the bound.
+    tight = bezier.control_points(np.array([0.0, 1.0, 1.0]), action_map="second_difference")
+    assert bezier.curvature(tight, np.array([0.0]))[0] == pytest.approx(bound, rel=1e-9)
+
+
+def test_second_difference_map_offsets_and_turn() -> None:
+    a = np.array([0.5, -0.25, 1.0])
+    h = bezier.control_points(a, action_map="second_difference")[1:, 1]
+    h1 = 0.5 * bezier.H_MAX
+    h2 = 2 * h1 - 0.25 * bezier.S_MAX
+    assert np.allclose(h, [h1, h2, 2 * h2 - h1 + bezier.S_MAX])
+    # Mirroring the action mirrors the path (the map is odd), as the augmentation assumes.
+    m = bezier.control_points(-a, action_map="second_difference")[1:, 1]
+    assert np.allclose(m, -h)
+    # The sharpest left turn ends far more rotated than the box allows.
+    d = bezier.D_LONG
+    end = bezier.control_points(np.ones(3), action_map="second_difference")
+    box = bezier.control_points(np.array([-1.0, 1.0, 1.0]))
+    heading = math.atan2(end[3, 1] - end[2, 1], d)
+    assert heading > math.radians(60) > math.atan2(box[3, 1] - box[2, 1], d)
+    with pytest.raises(ConfigError, match="action_map"):
+        bezier.control_points(a, action_map="spline")

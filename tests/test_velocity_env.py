@@ -15,6 +15,7 @@ from navkit.learned.velocity_env import (
     TRAIN_SEED_OFFSET,
     VelocityEnv,
     VelocityEnvConfig,
+    VelocityRewardConfig,
     action_to_command,
     register_velocity_env,
 )
@@ -130,6 +131,30 @@ def test_timeout_is_truncation() -> None:
         assert not term
         assert trunc == (k == 9)
     assert info["outcome"] == "timeout" and not info["is_success"]
+
+
+def test_stall_ends_the_episode_only_when_enabled() -> None:
+    # Standing still (v = 0): no progress, so the 1 s window closes at step 10 with a stall.
+    reward = VelocityRewardConfig(stall=700.0, stall_window=1.0, stall_distance=0.25)
+    env = VelocityEnv(VelocityEnvConfig(time_limit=5.0, reward=reward))
+    env.reset(seed=0, options={"scenario": _line_scene()})
+    for k in range(10):
+        _, r, term, trunc, info = env.step(np.array([-1.0, 0.0]))
+        assert term == (k == 9) and not trunc
+    assert info["outcome"] == "stall" and not info["is_success"]
+    assert info["r_stall"] == -700.0 and r == pytest.approx(-700.0)
+    # Driving at full speed gains 0.6 m/s * 1 s > 0.25 m per window: no stall.
+    env.reset(seed=0, options={"scenario": _line_scene()})
+    for _ in range(25):
+        _, _, term, _, info = env.step(np.array([1.0, 0.0]))
+        assert not term and info["r_stall"] == 0.0
+    # Off by default: the same standstill runs into the time limit.
+    env = VelocityEnv(VelocityEnvConfig(time_limit=2.0))
+    env.reset(seed=0, options={"scenario": _line_scene()})
+    for _ in range(20):
+        _, _, term, trunc, info = env.step(np.array([-1.0, 0.0]))
+        assert not term
+    assert trunc and info["outcome"] == "timeout"
 
 
 def test_frame_history_shifts_and_velocity_entries() -> None:

@@ -13,6 +13,9 @@ env:
   reward:
     time: 3.0               # per-step penalty: without it the deterministic policy learned to
                             # stop (v = 0) in front of obstacles and time out (see MODEL_CARD)
+    stall: 700.0            # session 3, from 1.44M steps on: a stall (under 0.25 m closer to the
+                            # goal in 5 s) ends the episode at the collision's cost; the time
+                            # penalty alone had not removed the freezing
 curriculum:
   stages:
     - {name: static4, families: [static4], promote_success: 0.85, window: 200, min_episodes: 200}
@@ -31,4 +34,5 @@ eval_every: 150000
 eval_episodes: 20
 eval_families: [static4, static16]
 checkpoint_every: 50000
-max_wall_s: 5400          # the shipped run: 90 min wall on the shared 2-core machine
+max_wall_s: 10100         # PathRL's training wall time (10,019 s) and a little; the first
+                          # three segments of the shipped run took 5,403 s

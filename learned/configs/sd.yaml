@@ -1,0 +1,37 @@
+# PathRL with the second-difference action map (session 3): identical to default.yaml except
+# that the action is mapped to the lateral offsets through h1 = a1 h_max, s1 = a2 s_max,
+# s2 = a3 s_max (navkit.learned.bezier): every path is still within the robot's 5 1/m, but one
+# path can turn up to 67 degrees instead of 39, so obstacles close ahead can be avoided.
+# Same reward (the paper's plus the documented progress term), curriculum and SAC settings.
+env:
+  speed: 0.6
+  frames: path
+  use_straight: true
+  progress_reward: 100.0
+  action_map: second_difference
+sac:
+  learning_rate: 0.0005
+  buffer_size: 60000
+  batch_size: 64
+  gamma: 0.99
+  learning_starts: 2000
+  train_freq: 1
+  gradient_steps: 1
+  channels: [8, 16, 32]
+  mirror_augment: true
+run:
+  total_env_steps: 400000
+  n_envs: 2
+  vec: subproc
+  torch_threads: 1
+  checkpoint_every: 300
+  eval_every: 10000
+  eval_episodes: 20
+  eval_families: [static16]
+curriculum:
+  stages:
+    - {name: static4, families: [static4], promote_success: 0.85, window: 100, min_episodes: 100}
+    # max_env_steps added at 89k env steps of the shipped run: its rolling success had
+    # plateaued at 0.80-0.85, under the 0.95 rule, and stage 2 was never reached.
+    - {name: static16, families: [static16], promote_success: 0.95, window: 200, min_episodes: 300, max_env_steps: 60000}
+    - {name: dynamic, families: [dyn4x4, ped6, agents8, static16], weights: [0.35, 0.25, 0.15, 0.25]}
