@@ -80,6 +80,25 @@ def test_curved_action_pays_curvature_and_straightness() -> None:
     assert info2["r_straight"] == 0.0 and info2["r_curvature"] == info["r_curvature"]
 
 
+def test_second_difference_map_turns_the_robot_further() -> None:
+    # One option of a sharp left turn of each map in an empty scene: the driven heading change
+    # follows the path's end tangent (63 degrees; the box's largest end tangent is 39).
+    turns = {}
+    for amap, a in (("box", [0.0, -1.0, 1.0]), ("second_difference", [0.0, 1.0, 1.0])):
+        env = PathRLEnv({"families": ["empty"], "action_map": amap})
+        env.reset(options={"scenario": _scene(goal_x=8.0)})
+        th0 = env.sim.robots[0].state.theta  # type: ignore[union-attr]
+        _, _, term, _, info = env.step(np.array(a, np.float32))
+        assert not term and info["control_steps"] > 0
+        turns[amap] = env.sim.robots[0].state.theta - th0  # type: ignore[union-attr]
+        assert env.last_plan is not None
+        end = env.last_plan.poses[-1, 2] - th0
+        assert abs(turns[amap] - end) < 0.3  # pure pursuit's lag behind the end tangent
+    assert turns["second_difference"] > math.radians(55) > math.radians(45) > turns["box"]
+    with pytest.raises(ConfigError, match="action_map"):
+        PathRLEnv({"action_map": "spline"})
+
+
 def test_arrival_gives_goal_reward() -> None:
     env = PathRLEnv({"progress_reward": 10.0})
     env.reset(options={"scenario": _scene(goal_x=2.5)})
@@ -376,3 +395,28 @@ def test_checkpoint_option_resolves_shipped_names() -> None:
     assert PathRLPlanner(checkpoint="stage1").checkpoint == CHECKPOINT_DIR / "pathrl_stage1.zip"
     with pytest.raises(ConfigError, match="'nonexistent' does not exist"):
         PathRLPlanner(checkpoint="nonexistent")
+
+
+def test_planner_uses_the_checkpoint_action_map(untrained_checkpoint: Path, tmp_path: Path) -> None:
+    import shutil
+
+    from navkit.learned import bezier
+    from navkit.learned.pathrl_env import PathRLEnvConfig
+    from navkit.learned.pathrl_planner import PathRLPlanner, write_metadata
+
+    from navkit.scenarios import make_scenario
+    from navkit.sim import run_episode
+
+    p = tmp_path / "sd.zip"
+    shutil.copyfile(untrained_checkpoint, p)
+    write_metadata(p, PathRLEnvConfig(action_map="second_difference"))
+    planner = PathRLPlanner(checkpoint=str(p))
+    assert planner.env_config.action_map == "second_difference"
+    ep = run_episode(make_scenario("static4", 2), planner, seed=2, max_steps=30)[0]
+    a = planner.actions[0]
+    st = ep.states[0]
+    ctrl = bezier.control_points(a, action_map="second_difference")
+    expect = bezier.world_poses(ctrl, np.array([st[0], st[1], st[2]]))
+    assert np.allclose(planner.planned_paths[0][1], expect)
+    box = bezier.world_poses(bezier.control_points(a), np.array([st[0], st[1], st[2]]))
+    assert not np.allclose(box, expect)
