@@ -50,20 +50,30 @@ def bench_env(reps: int, steps: int, ped: bool) -> list[float]:
 
 
 def bench_ppo(
-    reps: int, algo: str, rollouts: int, n_envs: int = 0
+    reps: int, algo: str, rollouts: int, n_envs: int = 0, update_threads: int = -1
 ) -> tuple[list[float], list[float]]:
     """(env steps/s incl. updates, update microseconds per sample-epoch); ``n_envs`` > 0
-    overrides the shipped config's number of subprocess envs."""
+    overrides the shipped config's number of subprocess envs, ``update_threads`` >= 0 its
+    update threads."""
     from navkit.learned.curriculum import CurriculumTracker
-    from navkit.learned.velocity_train import _make_callback, build_model, load_config, make_vec_env
+    from navkit.learned.velocity_train import (
+        _make_callback,
+        build_model,
+        load_config,
+        make_vec_env,
+        use_update_threads,
+    )
 
     cfg = load_config(None, algo)
     cfg = dataclasses.replace(cfg, eval_every=0, checkpoint_every=0, max_wall_s=0.0)
     if n_envs > 0:
         cfg = dataclasses.replace(cfg, n_envs=n_envs)
+    if update_threads >= 0:
+        cfg = dataclasses.replace(cfg, update_threads=update_threads)
     torch.set_num_threads(cfg.torch_threads)
     env = make_vec_env(cfg, 0)
     model = build_model(cfg, env, 0, None)
+    use_update_threads(model, cfg)
     upd: list[float] = []
     orig_train: Callable[[], None] = model.train
 
@@ -146,16 +156,34 @@ def main() -> None:
     p.add_argument("--reps", type=int, default=5)
     p.add_argument("--quick", action="store_true", help="fewer steps per repetition")
     p.add_argument("--ppo-envs", default="", help="also time PPO with these n_envs, e.g. 8")
+    p.add_argument(
+        "--update-threads",
+        type=int,
+        default=0,
+        help="also time PPO with this many update threads",
+    )
+    p.add_argument("--only-ppo", action="store_true", help="skip the env, SAC and planner parts")
     a = p.parse_args()
     steps = 500 if a.quick else 2000
-    print(f"env steps/s, static16 (1 process):      {_stats(bench_env(a.reps, steps, False))}")
-    print(f"env steps/s, dyn4x4 PSD map (1 proc.):  {_stats(bench_env(a.reps, steps, True))}")
+    if not a.only_ppo:
+        print(f"env steps/s, static16 (1 process):      {_stats(bench_env(a.reps, steps, False))}")
+        print(f"env steps/s, dyn4x4 PSD map (1 proc.):  {_stats(bench_env(a.reps, steps, True))}")
     rates, ups = bench_ppo(a.reps, "ppo", 1 if a.quick else 2)
     print(f"PPO env steps/s incl. updates:          {_stats(rates)}")
     print(f"PPO update us per sample per epoch:     {_stats(ups)}")
     for n in [int(x) for x in a.ppo_envs.split(",") if x]:
         rates, ups = bench_ppo(a.reps, "ppo", 1 if a.quick else 2, n_envs=n)
         print(f"PPO env steps/s incl. updates, {n} envs:  {_stats(rates)}")
+        if a.update_threads:
+            rates, ups = bench_ppo(
+                a.reps, "ppo", 1 if a.quick else 2, n_envs=n, update_threads=a.update_threads
+            )
+            print(
+                f"PPO env steps/s incl. updates, {n} envs, {a.update_threads} update threads: "
+                f"{_stats(rates)}  update us/sample/epoch {_stats(ups)}"
+            )
+    if a.only_ppo:
+        return
     sac = bench_sac(a.reps, 20 if a.quick else 50)
     from navkit.learned.velocity_train import load_config
 

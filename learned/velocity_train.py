@@ -111,6 +111,10 @@ class VelocityTrainConfig:
     vec_env: str = "subproc"
     """``subproc`` (one process per env, both cores) or ``dummy`` (in-process)."""
     torch_threads: int = 1
+    update_threads: int = 0
+    """PPO/PSD: torch threads during the policy update (0: ``torch_threads``). The
+    subprocess envs sit idle while PPO updates, so the update can use both cores while
+    collection keeps one learner thread beside the env workers."""
     env: VelocityEnvConfig = field(default_factory=VelocityEnvConfig)
     curriculum: Curriculum = field(default_factory=_default_curriculum)
     network: NetworkParams = field(default_factory=NetworkParams)
@@ -133,6 +137,7 @@ class VelocityTrainConfig:
         require(self.n_envs >= 1, "n_envs", "must be >= 1")
         require(self.vec_env in ("subproc", "dummy"), "vec_env", "must be subproc or dummy")
         require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
+        require(self.update_threads >= 0, "update_threads", "must be >= 0")
         require(
             self.eval_every >= 0 and self.checkpoint_every >= 0,
             "eval_every",
@@ -221,6 +226,25 @@ def _policy_kwargs(cfg: VelocityTrainConfig, share: bool) -> dict[str, Any]:
         share_features_extractor=share,
     )
     return kw
+
+
+def use_update_threads(model: Any, cfg: VelocityTrainConfig) -> None:
+    """Run ``model.train`` (PPO's update phase) with ``cfg.update_threads`` torch threads and
+    restore ``cfg.torch_threads`` for collection; no-op for SAC or ``update_threads`` 0."""
+    import torch
+
+    if cfg.algo not in ("ppo", "psd") or cfg.update_threads in (0, cfg.torch_threads):
+        return
+    update = model.train
+
+    def train_with_threads() -> None:
+        torch.set_num_threads(cfg.update_threads)
+        try:
+            update()
+        finally:
+            torch.set_num_threads(cfg.torch_threads)
+
+    model.train = train_with_threads
 
 
 def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | None) -> Any:
@@ -561,6 +585,7 @@ def train(
             model = build_model(cfg, env, seed, tb)
             (ck / "resumed_from_s.txt").unlink(missing_ok=True)
             reset = True
+        use_update_threads(model, cfg)
         remaining = cfg.total_steps - int(model.num_timesteps)
         cb = _make_callback(cfg, out, tracker, wall0, cfg.total_steps, progress)
         t0 = time.perf_counter()

@@ -373,3 +373,31 @@ def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None
     assert "dyn4x4: paper 0.911, ours 0.615" in card
     with pytest.raises(SystemExit):  # a ppo card for a psd model is refused
         card_main(["ppo", folder, "--eval", str(tmp_path / "eval.json")])
+
+
+def test_update_threads_apply_only_inside_the_update() -> None:
+    import dataclasses
+
+    import torch
+    from navkit.learned.velocity_train import load_config, use_update_threads
+
+    seen: list[int] = []
+
+    class FakePPO:
+        def train(self) -> None:
+            seen.append(torch.get_num_threads())
+
+    before = torch.get_num_threads()
+    try:
+        cfg = dataclasses.replace(load_config(None, "ppo"), torch_threads=1, update_threads=2)
+        torch.set_num_threads(1)
+        m = FakePPO()
+        use_update_threads(m, cfg)
+        m.train()
+        assert seen == [2] and torch.get_num_threads() == 1
+        sac = FakePPO()
+        use_update_threads(sac, dataclasses.replace(load_config(None, "sac"), update_threads=2))
+        sac.train()
+        assert seen == [2, 1]  # SAC interleaves updates with collection: left alone
+    finally:
+        torch.set_num_threads(before)
