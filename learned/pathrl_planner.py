@@ -126,11 +126,6 @@ class PathRLPlanner(Planner):
         cp = resolve_checkpoint(self.config.checkpoint)
         if not cp.exists():
             raise ConfigError(f"pathrl: checkpoint {str(cp)!r} does not exist")
-        meta_p = metadata_path(cp)
-        env_data: dict[str, Any] = {}
-        if meta_p.exists():
-            env_data = json.loads(meta_p.read_text()).get("env", {})
-        self.env_config = from_mapping(PathRLEnvConfig, env_data, "checkpoint env")
         from stable_baselines3 import SAC
         from stable_baselines3.common.save_util import load_from_zip_file
 
@@ -146,6 +141,17 @@ class PathRLPlanner(Planner):
                 f"pathrl: checkpoint {cp} has observation {got_obs} and action {got_act}, but "
                 f"this planner builds observation {want_obs} and action {want_act}"
             )
+        meta_p = metadata_path(cp)
+        if not meta_p.exists():
+            # Without it the action map, speed and frames would silently take the defaults.
+            raise CheckpointMismatchError(
+                f"pathrl: checkpoint {cp} has no metadata file {meta_p.name} beside it (the "
+                "environment config it was trained with: action map, speed, frames); "
+                "`navkit train pathrl` writes it, navkit.learned.pathrl_planner.write_metadata "
+                "makes one"
+            )
+        env_data = json.loads(meta_p.read_text()).get("env", {})
+        self.env_config = from_mapping(PathRLEnvConfig, env_data, "checkpoint env")
         shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
         model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
         self.model = model

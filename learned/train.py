@@ -15,6 +15,7 @@ What a run writes to ``out_dir``::
     tb/                     TensorBoard: SB3's train/ and rollout/ scalars plus pathrl/
                             (every reward term, success rate per family, curriculum stage,
                             env and gradient steps/s) and eval/ (held-out success)
+    */model.json            beside every model: the env config the planner needs
     checkpoint/model.zip    latest model; replay_buffer.pkl; state.json (curriculum,
                             counters, wall time) -- a killed run resumes from here
     best/model.zip          the best model by held-out evaluation (with best/eval.json)
@@ -40,6 +41,7 @@ import numpy as np
 import yaml
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, paper_curriculum
 from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
+from navkit.learned.pathrl_planner import write_metadata
 
 from navkit.config import ConfigError, from_mapping, to_mapping
 
@@ -353,6 +355,7 @@ class _Monitor:
             d = self.out / "best"
             d.mkdir(exist_ok=True)
             model.save(d / "model.zip")
+            write_metadata(d / "model.zip", self.cfg.env)
             (d / "eval.json").write_text(json.dumps(hist[-1], indent=1))
 
     def checkpoint(self, model: Any) -> None:
@@ -361,7 +364,8 @@ class _Monitor:
         tmp = d / "tmp"
         tmp.mkdir(exist_ok=True)
         model.save(tmp / "model.zip")
-        names = ["model.zip", "state.json"]
+        write_metadata(tmp / "model.zip", self.cfg.env)
+        names = ["model.zip", "model.json", "state.json"]
         if self.cfg.run.save_replay_buffer:
             model.save_replay_buffer(tmp / "replay_buffer.pkl")
             names.insert(1, "replay_buffer.pkl")
@@ -465,6 +469,7 @@ def train(
         final = out / "final"
         final.mkdir(exist_ok=True)
         model.save(final / "model.zip")
+        write_metadata(final / "model.zip", cfg.env)
         (final / "state.json").write_text(json.dumps(mon.state, indent=1))
     finally:
         venv.close()

@@ -281,6 +281,19 @@ def test_planner_runs_deterministically(untrained_checkpoint: Path) -> None:
     assert 0.4 <= np.hypot(*np.diff(poses[:, :2], axis=0).T).sum() <= 0.42
 
 
+def test_planner_refuses_a_checkpoint_without_metadata(
+    untrained_checkpoint: Path, tmp_path: Path
+) -> None:
+    import shutil
+
+    from navkit.learned.pathrl_planner import CheckpointMismatchError, PathRLPlanner
+
+    bare = tmp_path / "bare.zip"
+    shutil.copyfile(untrained_checkpoint, bare)
+    with pytest.raises(CheckpointMismatchError, match=r"no metadata file bare\.json"):
+        PathRLPlanner(checkpoint=str(bare))
+
+
 def test_planner_mismatched_checkpoint(tmp_path: Path) -> None:
     from navkit.learned.pathrl_planner import CheckpointMismatchError, PathRLPlanner
     from stable_baselines3 import SAC

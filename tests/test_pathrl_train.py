@@ -11,7 +11,7 @@ pytestmark = pytest.mark.slow
 
 
 def test_quick_training_end_to_end_and_resume(tmp_path: Path) -> None:
-    from navkit.learned.pathrl_planner import PathRLPlanner, write_metadata
+    from navkit.learned.pathrl_planner import PathRLPlanner, metadata_path
     from navkit.learned.train import load_config, train
 
     from navkit.config import to_mapping
@@ -39,8 +39,9 @@ def test_quick_training_end_to_end_and_resume(tmp_path: Path) -> None:
     assert state2["n_updates"] > state["n_updates"]
     assert state2["wall_time"] > state["wall_time"]
 
-    # The trained model drives the planner.
-    write_metadata(final, cfg.env)
+    # Every saved model carries its env config; the trained model drives the planner.
+    assert metadata_path(final).exists() and (ck / "model.json").exists()
+    assert (out / "best" / "model.json").exists()
     planner = PathRLPlanner(checkpoint=str(final))
     ep = run_episode(make_scenario("static4", 0), planner, seed=0, max_steps=50)[0]
     assert len(ep.plans) >= 2
