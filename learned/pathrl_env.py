@@ -18,13 +18,17 @@ path before last, at the start of the last path and now, oldest first
 
 Reward, exactly the paper's (``info`` carries every term)::
 
-    r = r_goal + r_safe + r_curvature + r_straight (+ r_progress, off by default)
+    r = r_goal + r_safe + r_curvature + r_straight (+ r_progress, + r_steer_change: off by default)
     r_goal = 500 on arrival; r_safe = -700 on collision
     r_curvature = -0.4 * sum_{i=0..100} k(i/100)      r_straight = 200 * (0.4 - L)
 
 ``use_straight=False`` drops ``r_straight`` (ablation). ``progress_reward`` (default 0) adds
 the documented dense shaping term ``progress_reward * (d_before - d_after)``, where ``d`` is
 the distance [m] to the goal, for runs where sparse arrival reward learns too slowly.
+``steer_change_penalty`` (default 0) adds ``-w * sum_k |delta_k - delta_{k-1}|`` over the
+option's control steps (applied front-wheel angle [rad]), a documented smoothness option
+aimed at the delta-theta metric, whose jumps happen mostly where one path hands over to the
+next.
 
 Scenarios: each reset draws a family (``families``/``weights``, changed by the curriculum via
 :meth:`PathRLEnv.set_stage`) and a scenario seed ``seed_base + U[0, 10^7)`` from the env's
@@ -92,6 +96,9 @@ class PathRLEnvConfig:
     """Include r_straight (False: the paper's ablation without it)."""
     progress_reward: float = 0.0
     """Dense shaping [1/m] on the reduction of the distance to the goal (0: off)."""
+    steer_change_penalty: float = 0.0
+    """Weight [1/rad] of the applied front-wheel angle's change summed over the option's
+    control steps (the delta-theta metric's numerator, path switches included); 0: off."""
     goal_scale: float = 5.0
     """Relative goal x, y are divided by this [m] in the observation."""
     max_control_steps: int = 40
@@ -126,6 +133,7 @@ class PathRLEnvConfig:
         require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
         require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
+        require(self.steer_change_penalty >= 0, "steer_change_penalty", "must be >= 0")
 
 
 def observation_space(sensor: SensorConfig | None = None) -> gym.spaces.Dict:
@@ -276,6 +284,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         g = sim.goals[0]
         d0 = math.hypot(st.x - g[0], st.y - g[1])
         steps = 0
+        steer_change = 0.0
         outcome: str | None = None
         interrupted = False
         sensor_frames = cfg.frames == "sensor"
@@ -287,8 +296,10 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
                 break
             cmds = self._peer_commands()
             cmds[0] = (fc.v, fc.delta)
+            delta_before = st.delta
             rep = sim.step(cmds)
             steps += 1
+            steer_change += abs(sim.robots[0].state.delta - delta_before)
             for j in range(1, len(sim.robots)):
                 if sim.active[j] and (rep.collision[j] is not None or rep.reached[j]):
                     sim.active[j] = False
@@ -311,7 +322,8 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         r_goal = cfg.r_goal if outcome == "success" else 0.0
         r_safe = cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0
         r_prog = cfg.progress_reward * (d0 - d1)
-        reward = r_goal + r_safe + r_curv + r_str + r_prog
+        r_cont = -cfg.steer_change_penalty * steer_change
+        reward = r_goal + r_safe + r_curv + r_str + r_prog + r_cont
         terminated = outcome is not None and outcome != "timeout"
         truncated = outcome == "timeout"
         if not sensor_frames:
@@ -326,6 +338,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "r_curvature": r_curv,
             "r_straight": r_str,
             "r_progress": r_prog,
+            "r_steer_change": r_cont,
             "path_length": length,
             "outcome": outcome,
             "family": sc.family,

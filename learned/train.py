@@ -46,7 +46,7 @@ from navkit.learned.pathrl_planner import write_metadata
 from navkit.config import ConfigError, from_mapping, to_mapping
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
-REWARD_TERMS = ("r_goal", "r_safe", "r_curvature", "r_straight", "r_progress")
+REWARD_TERMS = ("r_goal", "r_safe", "r_curvature", "r_straight", "r_progress", "r_steer_change")
 #: Seeds ``EVAL_SEED_BASE + k`` are used for periodic held-out evaluation in training.
 EVAL_SEED_BASE = 5_000
 

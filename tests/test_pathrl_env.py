@@ -68,6 +68,27 @@ def test_straight_option_reward_terms() -> None:
     assert not info["interrupted"]
 
 
+def test_steer_change_penalty_counts_the_applied_steering_variation() -> None:
+    env = PathRLEnv({"families": ["empty"], "steer_change_penalty": 10.0})
+    env.reset(options={"scenario": _scene(goal_x=8.0)})
+    _, _, _, _, info = env.step(STRAIGHT)
+    assert info["r_steer_change"] == 0.0  # straight ahead from zero steering
+    sim = env.sim
+    assert sim is not None
+    d0 = sim.robots[0].state.delta
+    _, r, _, _, info = env.step(np.array([0.0, 1.0, 1.0], np.float32))
+    d1 = sim.robots[0].state.delta
+    # Total variation of the steering over the option is at least its net change.
+    assert info["r_steer_change"] <= -10.0 * abs(d1 - d0) < 0
+    # ...and at most the steering-rate limit (2 rad/s, 0.1 s steps) times the step count.
+    assert info["r_steer_change"] >= -10.0 * 0.2 * info["control_steps"] - 1e-9
+    terms = ("r_goal", "r_safe", "r_curvature", "r_straight", "r_progress", "r_steer_change")
+    assert r == pytest.approx(sum(info[k] for k in terms))
+    off = PathRLEnv({"families": ["empty"]})
+    off.reset(options={"scenario": _scene(goal_x=8.0)})
+    assert off.step(np.array([0.0, 1.0, 1.0], np.float32))[4]["r_steer_change"] == 0.0
+
+
 def test_curved_action_pays_curvature_and_straightness() -> None:
     env = PathRLEnv({"families": ["empty"]})
     env.reset(options={"scenario": _scene(goal_x=8.0)})
