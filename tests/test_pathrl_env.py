@@ -454,3 +454,30 @@ def test_planner_uses_the_checkpoint_action_map(untrained_checkpoint: Path, tmp_
     assert np.allclose(planner.planned_paths[0][1], expect)
     box = bezier.world_poses(bezier.control_points(a), np.array([st[0], st[1], st[2]]))
     assert not np.allclose(box, expect)
+
+
+def test_bundled_training_configs_resolve_as_documented() -> None:
+    from navkit.learned.train import CONFIG_DIR, load_config
+
+    from navkit.config import to_mapping
+
+    default = to_mapping(load_config("default"))
+    assert default["env"]["action_map"] == "second_difference"
+    assert to_mapping(load_config("sd")) == default  # the name the shipped run used
+    expected = {
+        "box": {"action_map": "box"},
+        "no_straight": {"use_straight": False},
+        "sensor_frames": {"frames": "sensor"},
+        "speed_0.2": {"speed": 0.2},
+        "no_progress": {"progress_reward": 0.0},
+        "sd_smooth": {"steer_change_penalty": 100.0},
+    }
+    for name, env_diff in expected.items():
+        cfg = to_mapping(load_config(name))
+        got = {k: v for k, v in cfg["env"].items() if v != default["env"][k]}
+        assert got == env_diff, name
+        assert {k: v for k, v in cfg.items() if k != "env"} == {
+            k: v for k, v in default.items() if k != "env"
+        }, name
+    names = {p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("velocity")}
+    assert names == set(expected) | {"default", "sd", "quick"}

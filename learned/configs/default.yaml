@@ -1,14 +1,17 @@
-# PathRL default training run: the paper's reward plus a dense progress term (our documented
-# addition: +100 per metre of distance to the goal gained, a potential-based shaping; see
-# no_progress.yaml for the
-# paper-exact reward), the paper's curriculum (static4 -> static16 -> dynamic), SAC with the
-# shared lean encoder, 2 subprocess envs, one gradient step (batch 64, lr 5e-4) per two collected
-# transitions, left-right mirror augmentation, 1 learner thread (the 2 cores are shared).
+# PathRL default training run (the shipped pathrl_default checkpoint; session 3). The action
+# is mapped to the lateral offsets through h1 = a1 h_max, s1 = a2 s_max, s2 = a3 s_max (the
+# second-difference map of navkit.learned.bezier): every path is within the robot's 5 1/m, and
+# one path can turn up to 67 degrees (the box map of box.yaml, the session-2 default: 39).
+# Reward: the paper's plus a documented dense progress term (+100 per metre of distance to the
+# goal gained; no_progress.yaml drops it). The paper's curriculum (static4 -> static16 ->
+# dynamic), SAC with the shared lean encoder, 2 subprocess envs, one gradient step (batch 64,
+# lr 5e-4) per two collected transitions, left-right mirror augmentation, 1 learner thread.
 env:
   speed: 0.6
   frames: path
   use_straight: true
   progress_reward: 100.0
+  action_map: second_difference
 sac:
   learning_rate: 0.0005
   buffer_size: 60000
