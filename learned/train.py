@@ -385,14 +385,61 @@ class _Monitor:
             self.bar.close()
 
 
+def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path) -> None:
+    """Copy ``src_run``'s checkpoint into ``ckpt`` for a fine-tuning run (see :func:`train`)."""
+    import shutil
+
+    src = src_run / "checkpoint"
+    if not ((src / "state.json").exists() and (src / "model.zip").exists()):
+        raise ConfigError(
+            f"init_from: {src_run} has no complete checkpoint (checkpoint/model.zip and "
+            "checkpoint/state.json)"
+        )
+    src_cfg = (
+        yaml.safe_load((src_run / "config.yaml").read_text())
+        if (src_run / "config.yaml").exists()
+        else {}
+    )
+    src_env = from_mapping(PathRLEnvConfig, dict(src_cfg.get("env", {})), "init_from env")
+    for key in ("action_map", "h_max", "s_max", "frames", "speed"):
+        a, b = getattr(src_env, key), getattr(cfg.env, key)
+        if a != b:
+            raise ConfigError(
+                f"init_from: {src_run} was trained with env.{key} = {a!r}, this config has "
+                f"{b!r}; a fine-tuning run must keep the policy's action and observation"
+            )
+    ckpt.mkdir(parents=True, exist_ok=True)
+    for name in ("model.zip", "replay_buffer.pkl"):
+        if (src / name).exists():
+            shutil.copyfile(src / name, ckpt / name)
+    state = json.loads((src / "state.json").read_text())
+    state.pop("best_eval", None)  # this run keeps its own best model
+    write_metadata(ckpt / "model.zip", cfg.env)
+    (ckpt / "state.json").write_text(json.dumps(state, indent=1))
+    record = {
+        "source": str(src_run),
+        "num_timesteps": state.get("num_timesteps"),
+        "wall_time": state.get("wall_time"),
+        "stage_index": state.get("tracker", {}).get("stage_index"),
+    }
+    (out / "init_from.json").write_text(json.dumps(record, indent=1))
+
+
 def train(
     config: str | Path | dict[str, Any] | TrainConfig | None = None,
     seed: int = 0,
     out_dir: str | Path = "runs/pathrl",
     resume: bool = True,
+    init_from: str | Path | None = None,
 ) -> Path:
     """Train PathRL; returns the path of the final model. Resumes from
-    ``out_dir/checkpoint`` when it holds a complete checkpoint and ``resume`` is True."""
+    ``out_dir/checkpoint`` when it holds a complete checkpoint and ``resume`` is True.
+
+    ``init_from`` (a run folder) starts a fine-tuning run: when ``out_dir`` has no checkpoint
+    yet, the other run's checkpoint (model, replay buffer, curriculum state, counters and
+    wall time) is copied in and training continues from it under this config, which must
+    keep the other run's action map, frames and speed. ``out_dir/init_from.json`` records
+    where it started."""
     import torch
     from navkit.learned.networks import policy_kwargs
     from navkit.learned.sac import SharedEncoderSAC
@@ -410,6 +457,9 @@ def train(
     ckpt = out / "checkpoint"
     state: dict[str, Any] = {"seed": seed}
     resuming = resume and (ckpt / "state.json").exists()
+    if init_from is not None and not resuming:
+        _copy_init_checkpoint(Path(init_from), cfg, ckpt, out)
+        resuming = True
     if resuming:
         state = json.loads((ckpt / "state.json").read_text())
         tracker.load_state_dict(state["tracker"])

@@ -33,6 +33,12 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         action="store_true",
         help="start from scratch even if --out holds a checkpoint",
     )
+    p.add_argument(
+        "--init-from",
+        default=None,
+        metavar="RUN_DIR",
+        help="pathrl: fine-tune from another run's checkpoint (when --out has none yet)",
+    )
     p.set_defaults(func=run_train)
     return p
 
@@ -41,6 +47,10 @@ def run_train(args: argparse.Namespace) -> int:
     if args.algo != "pathrl":
         from navkit.learned.velocity_train import run_velocity_train
 
+        if args.init_from:
+            from navkit.config import ConfigError
+
+            raise ConfigError(f"--init-from: supported for pathrl only, not {args.algo}")
         return run_velocity_train(args)
     import dataclasses
 
@@ -51,6 +61,12 @@ def run_train(args: argparse.Namespace) -> int:
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_env_steps=args.steps))
     if args.no_progress:
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, progress_bar=False))
-    path = train(cfg, seed=args.seed, out_dir=args.out or "runs/pathrl", resume=not args.no_resume)
+    path = train(
+        cfg,
+        seed=args.seed,
+        out_dir=args.out or "runs/pathrl",
+        resume=not args.no_resume,
+        init_from=args.init_from,
+    )
     print(f"trained pathrl -> {path}")
     return 0

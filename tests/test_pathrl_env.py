@@ -481,3 +481,22 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
         }, name
     names = {p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("velocity")}
     assert names == set(expected) | {"default", "sd", "quick"}
+
+
+def test_init_from_refuses_missing_or_incompatible_runs(tmp_path: Path) -> None:
+    import yaml
+    from navkit.learned.train import load_config, train
+
+    from navkit.config import to_mapping
+
+    with pytest.raises(ConfigError, match="no complete checkpoint"):
+        train("quick", out_dir=tmp_path / "a", init_from=tmp_path / "nothing")
+    src = tmp_path / "src"
+    (src / "checkpoint").mkdir(parents=True)
+    (src / "checkpoint" / "model.zip").write_bytes(b"")
+    (src / "checkpoint" / "state.json").write_text("{}")
+    box = to_mapping(load_config("box"))
+    (src / "config.yaml").write_text(yaml.safe_dump(box))
+    with pytest.raises(ConfigError, match=r"env.action_map = 'box'.*'second_difference'"):
+        train("quick", out_dir=tmp_path / "b", init_from=src)
+    assert not (tmp_path / "b" / "checkpoint" / "model.zip").exists()  # nothing copied

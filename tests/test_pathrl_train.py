@@ -39,6 +39,18 @@ def test_quick_training_end_to_end_and_resume(tmp_path: Path) -> None:
     assert state2["n_updates"] > state["n_updates"]
     assert state2["wall_time"] > state["wall_time"]
 
+    # A fine-tuning run starts from that checkpoint under another config and continues it.
+    tuned = tmp_path / "tuned"
+    data2 = to_mapping(cfg)
+    data2["env"]["steer_change_penalty"] = 50.0
+    data2["run"]["total_env_steps"] = state2["num_timesteps"] + 300
+    train(data2, seed=0, out_dir=tuned, init_from=out)
+    rec = json.loads((tuned / "init_from.json").read_text())
+    assert rec["num_timesteps"] == state2["num_timesteps"]
+    state3 = json.loads((tuned / "checkpoint" / "state.json").read_text())
+    assert state3["num_timesteps"] >= state2["num_timesteps"] + 300
+    assert state3["n_updates"] > state2["n_updates"]
+
     # Every saved model carries its env config; the trained model drives the planner.
     assert metadata_path(final).exists() and (ck / "model.json").exists()
     assert (out / "best" / "model.json").exists()
