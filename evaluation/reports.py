@@ -93,6 +93,11 @@ ABLATION_REWARD: dict[str, str] = {
     "PathRL": "pathrl",
     "PathRL w/o r_straight": "pathrl:checkpoint=no_straight",
 }
+#: Our own ablation (not in the paper): how the action maps to the control points.
+ABLATION_ACTION_MAP: dict[str, str] = {
+    "PathRL, box map (session 2)": "pathrl:checkpoint=box",
+    "PathRL, second-difference map": "pathrl",
+}
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",
@@ -283,6 +288,19 @@ def default_tables() -> tuple[TableSpec, ...]:
             ("static24", "dyn4x4"),
             ("SUCC", "CUR", "LEN", "TIME"),
             PAPER_TABLE5,
+        ),
+        TableSpec(
+            "table6",
+            "Table VI (ours, not in the paper): the action map of the Bézier control points",
+            ABLATION_ACTION_MAP,
+            ("static16", "static24", "dyn4x4"),
+            ("SUCC", "CUR", "LEN", "TIME", "dtheta"),
+            {},
+            note="The box map (h = a h_max, the paper's semi-discrete action with the "
+            "largest box whose paths all stay within the robot's curvature limit) turns at "
+            "most 39 degrees per path; the second-difference map (navkit.learned.bezier) keeps "
+            "the same bound and turns up to 67. Both models: same reward, curriculum and SAC "
+            "settings, seed 0, trained here (see their model cards).",
         ),
     )
 
