@@ -36,6 +36,8 @@ def evaluate(
             "LEN": r["LEN"],
             "TIME": r["TIME"],
             "delta_theta": r["DTHETA_all"],
+            "CUR_succ": r["CUR"],
+            "delta_theta_succ": r["DTHETA"],
             "collision": r["COLL"],
             "timeout": r["TIMEOUT"],
             "latency_mean_ms": r["latency_ms"],
@@ -46,14 +48,21 @@ def evaluate(
 
 
 def table(results: dict[str, dict[str, float]]) -> str:
-    """Markdown table of :func:`evaluate`'s results."""
+    """Markdown table of :func:`evaluate`'s results (CUR and delta-theta over all episodes,
+    and over successful ones as the reports and the paper's tables average them)."""
     head = (
         "| family | episodes | SUCC | CUR [1/m] | LEN [m] | TIME [s] | delta-theta [rad] "
-        "| collision | timeout |\n|---|---|---|---|---|---|---|---|---|\n"
+        "| collision | timeout | CUR, successful | delta-theta, successful |\n"
+        "|---|---|---|---|---|---|---|---|---|---|---|\n"
     )
+
+    def opt(r: dict[str, float], key: str, fmt: str) -> str:
+        return format(r[key], fmt) if key in r else "n/a"
+
     rows = [
         f"| {f} | {r['episodes']:.0f} | {r['SUCC']:.3f} | {r['CUR']:.3f} | {r['LEN']:.2f} | "
-        f"{r['TIME']:.2f} | {r['delta_theta']:.4f} | {r['collision']:.3f} | {r['timeout']:.3f} |"
+        f"{r['TIME']:.2f} | {r['delta_theta']:.4f} | {r['collision']:.3f} | {r['timeout']:.3f} | "
+        f"{opt(r, 'CUR_succ', '.3f')} | {opt(r, 'delta_theta_succ', '.4f')} |"
         for f, r in results.items()
     ]
     return head + "\n".join(rows) + "\n"
