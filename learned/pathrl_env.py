@@ -123,17 +123,17 @@ class PathRLEnvConfig:
             f"unknown {self.action_map!r}; known: {list(bezier.ACTION_MAPS)}",
         )
         require(self.s_max > 0, "s_max", "must be positive")
+        require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
+        require(self.goal_scale > 0, "goal_scale", "must be positive")
+        require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
+        require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
+        require(self.steer_change_penalty >= 0, "steer_change_penalty", "must be >= 0")
 
     def control_points(self, action: np.ndarray) -> np.ndarray:
         """Bézier control points ``(4, 2)`` [m] (robot frame) of ``action`` under this map."""
         return bezier.control_points(
             action, self.h_max, action_map=self.action_map, s_max=self.s_max
         )
-        require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
-        require(self.goal_scale > 0, "goal_scale", "must be positive")
-        require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
-        require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
-        require(self.steer_change_penalty >= 0, "steer_change_penalty", "must be >= 0")
 
 
 def observation_space(sensor: SensorConfig | None = None) -> gym.spaces.Dict:

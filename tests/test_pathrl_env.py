@@ -200,6 +200,16 @@ def test_bad_config_and_options() -> None:
         PathRLEnv({"families": ["nope"]})
     with pytest.raises(ConfigError, match="unknown key"):
         PathRLEnv({"speeed": 1.0})
+    for key, bad in (
+        ("s_max", 0.0),
+        ("safety_distance", -0.1),
+        ("goal_scale", 0.0),
+        ("max_control_steps", 0),
+        ("progress_reward", -1.0),
+        ("steer_change_penalty", -1.0),
+    ):
+        with pytest.raises(ConfigError, match=key):
+            PathRLEnv({key: bad})
     env = PathRLEnv()
     with pytest.raises(ConfigError, match="reset options"):
         env.reset(options={"famly": "static4"})
