@@ -8,6 +8,10 @@
    speed-up = median(1 worker) / median(2 workers).
 3. The same scaling with a CPU-bound fake episode of fixed length (``--fake-ms``), which
    isolates the harness's own overhead (IPC, store commits, progress) from the simulator.
+4. The machine's own ceiling, without navkit: a fixed CPU-bound workload (a pure-Python loop,
+   and a NumPy one) timed in one process alone and in two processes at once; ceiling =
+   2 x t(alone) / t(two at once). On a machine whose two vCPUs share a physical core or
+   memory bandwidth this is below 2, and no process layout of the harness can beat it.
 
 The machine is shared; read the numbers as noisy.
 """
@@ -95,6 +99,42 @@ def scaling(
         )
 
 
+def _busy_python(n: int) -> float:
+    t0 = time.perf_counter()
+    acc = 0
+    for i in range(n):
+        acc += i * i % 7
+    return time.perf_counter() - t0
+
+
+def _busy_numpy(n: int) -> float:
+    rng = np.random.default_rng(0)
+    a = rng.random((64, 64))
+    t0 = time.perf_counter()
+    for _ in range(n):
+        a = np.tanh(a @ a.T * 0.01 + a)
+    return time.perf_counter() - t0
+
+
+def machine_ceiling(reps: int) -> None:
+    """Item 4 of the module docstring: 1 vs 2 concurrent processes on a fixed workload."""
+    import multiprocessing
+
+    ctx = multiprocessing.get_context("spawn")
+    print("machine ceiling (no navkit): fixed workload, 1 process alone vs 2 at once")
+    for name, fn, n in (("python loop", _busy_python, 6_000_000), ("numpy", _busy_numpy, 20_000)):
+        alone, pair = [], []
+        with ctx.Pool(2) as pool:
+            for _ in range(reps):
+                alone.append(pool.apply(fn, (n,)))
+                pair.append(float(np.mean(pool.map(fn, [n, n]))))
+        t1, t2 = float(np.median(alone)), float(np.median(pair))
+        print(
+            f"  {name:<12} alone median {t1:6.2f} s, two at once {t2:6.2f} s each -> "
+            f"ceiling {2 * t1 / t2:.2f}x"
+        )
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("--planners", default="straight")
@@ -103,8 +143,12 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=30, help="per scenario")
     ap.add_argument("--reps", type=int, default=3)
     ap.add_argument("--fake-ms", type=float, default=50.0)
+    ap.add_argument("--only-ceiling", action="store_true", help="item 4 only")
     args = ap.parse_args()
     print(f"cores available: {default_workers()}")
+    if args.only_ceiling:
+        machine_ceiling(args.reps)
+        return
     manifest = build_manifest(args.scenarios.split(","), args.episodes, seed=0)
     runs = _runs(args.planners.split(","), args.follower)
     per_planner_rate(manifest, runs, CoreRunner())
@@ -119,6 +163,7 @@ def main() -> None:
     fake = FakeRunner(busy_s=args.fake_ms / 1e3)
     fm = build_manifest(["a"], 60, seed=0)
     scaling(f"fake CPU-bound {args.fake_ms:.0f} ms episodes", fm, runs[:1], fake, args.reps, (1, 2))
+    machine_ceiling(args.reps)
 
 
 if __name__ == "__main__":

@@ -88,8 +88,11 @@ def ship(
 
     run = Path(run_dir)
     cfg = yaml.safe_load((run / "config.yaml").read_text())
-    state_p = run / "checkpoint" / "state.json"
-    state = json.loads(state_p.read_text()) if state_p.exists() else {}
+    run_state_p = run / "checkpoint" / "state.json"
+    run_state = json.loads(run_state_p.read_text()) if run_state_p.exists() else {}
+    snap_p = Path(model).parent / "state.json"  # a snapshot carries its own training state
+    snapshot = snap_p.exists() and snap_p.resolve() != run_state_p.resolve()
+    state = json.loads(snap_p.read_text()) if snapshot else run_state
     best_p = Path(model).parent / "eval.json"
     best = json.loads(best_p.read_text()) if best_p.exists() else {}
     dst = CHECKPOINT_DIR / f"{name}.zip"
@@ -118,7 +121,14 @@ def ship(
             f"{best.get('env_steps', '?')} env steps, {best.get('wall_time', float('nan')):.0f}"
             f" s of training, stage {best.get('stage', '?')}, result {best.get('results', {})})"
             if best
-            else f"- Shipped model: `{Path(model)}` (the run's checkpoint when it was stopped)"
+            else (
+                f"- Shipped model: `{Path(model)}`, a snapshot of the run's checkpoint taken "
+                f"during training (its `state.json` beside it); the run went on to "
+                f"{run_state.get('num_timesteps', '?')} env steps, "
+                f"{run_state.get('wall_time', float('nan')):.0f} s"
+                if snapshot
+                else f"- Shipped model: `{Path(model)}` (the run's checkpoint when it was stopped)"
+            )
         ),
         f"- Run length when shipped: {state.get('num_timesteps', '?')} env steps (options), "
         f"{state.get('n_updates', '?')} gradient steps, "

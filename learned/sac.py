@@ -17,8 +17,9 @@ buffer, entropy tuning, logging, save/load) and replaces only :meth:`train`:
   ``next_obs`` (no gradient), whose features serve both the next action and the target Q
   (the online encoder would be exact for the next action; the target encoder lags it by
   the Polyak average, tau = 0.005, and saves one encoder pass);
-* images are converted to float once per batch; the 1/255 scaling is folded into the
-  extractor after its first (linear) convolution (policy ``normalize_images=False``).
+* images are converted to float once per batch, after the mirror augmentation has flipped
+  the uint8 costmaps; the 1/255 scaling is folded into the extractor after its first
+  (linear) convolution (policy ``normalize_images=False``).
 
 The actor loss uses the critic heads after the critic update on the pre-update features, a
 difference of one optimiser step from SB3's order.
@@ -88,13 +89,17 @@ class SharedEncoderSAC(SAC):
         for gradient_step in range(gradient_steps):
             data = self.replay_buffer.sample(batch_size, env=self._vec_normalize_env)  # type: ignore[union-attr]
             discounts = data.discounts if data.discounts is not None else self.gamma
-            obs = self._float_obs(data.observations)
-            next_obs = self._float_obs(data.next_observations)
+            obs: Any = data.observations
+            next_obs: Any = data.next_observations
             actions = data.actions
-            if self.mirror_augment:  # the float copies are fresh: mirror them in place
+            if self.mirror_augment:
+                # the sampled tensors are fresh copies: mirror them in place, while the
+                # costmaps are still uint8 (a quarter of the bytes to move of float32)
                 obs, next_obs, actions = mirror_batch(
                     obs, next_obs, actions, actions.shape[0] // 2, inplace=True
                 )
+            obs = self._float_obs(obs)
+            next_obs = self._float_obs(next_obs)
 
             feats = enc(obs)
             actions_pi, log_prob = self._actor_from_features(feats.detach())

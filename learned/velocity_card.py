@@ -88,6 +88,17 @@ def render_card(
         "steps/s.",
         _curriculum_line(rec.get("curriculum", {})),
     ]
+    src = rec.get("init_from")
+    if src:
+        src_wall = float(src.get("source_wall_s") or 0.0)
+        lines.append(
+            f"- Started from the {src.get('source_algo')} checkpoint `{src.get('source')}` "
+            f"(`--init-from`: {int(src.get('source_env_steps') or 0):,} env steps, "
+            f"{int(src.get('source_gradient_steps') or 0):,} gradient steps, {src_wall:,.0f} s "
+            "of its own training). The figures above count this run only; in all "
+            f"{steps + int(src.get('source_env_steps') or 0):,} env steps and "
+            f"{wall + src_wall:,.0f} s ({(wall + src_wall) / 60:.0f} min) of training."
+        )
     evs = _events(run)
     promos = [e for e in evs if "promotion" in e]
     if promos:

@@ -245,6 +245,14 @@ def use_update_threads(model: Any, cfg: VelocityTrainConfig) -> None:
             torch.set_num_threads(cfg.torch_threads)
 
     model.train = train_with_threads
+    # the wrapper is an instance attribute that closes over the model (and so its env and
+    # worker processes): keep it, and this override, out of what ``model.save`` pickles
+    excluded = model._excluded_save_params
+
+    def excluded_save_params() -> list[str]:
+        return [*excluded(), "train", "_excluded_save_params"]
+
+    model._excluded_save_params = excluded_save_params
 
 
 def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | None) -> Any:
@@ -298,6 +306,83 @@ def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | Non
         device="cpu",
         verbose=0,
     )
+
+
+INIT_FROM_KEEP = ("max_speed", "max_steer", "goal_scale", "include_velocity")
+"""Env fields an ``init_from`` source must share with the new run (the action scaling and
+the goal/actuator observation); the costmap may only gain PSD's pedestrian channels."""
+
+
+def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
+    """Load the policy weights of the PPO/PSD checkpoint folder ``source`` (``model.zip`` and
+    ``env_config.json``, e.g. ``learned/checkpoints/ppo``) into ``model``, a freshly built
+    PPO/PSD model of ``cfg``; returns the record written to ``init_from.json``.
+
+    From a PPO source into PSD, the first convolution's weights for the three extra
+    pedestrian-map channels are zero, so the new policy computes exactly the source's
+    actions and values until training changes them (tested). Every other tensor must have
+    the same shape (same network config). Counters and the optimizer start fresh; the
+    source's steps and wall time are recorded so the model card can state the total."""
+    import torch
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    if cfg.algo not in ("ppo", "psd"):
+        raise ConfigError(f"init_from: supported for ppo and psd, not {cfg.algo}")
+    model_file, rec_file = source / "model.zip", source / "env_config.json"
+    if not (model_file.exists() and rec_file.exists()):
+        raise ConfigError(
+            f"init_from: {source} is not a checkpoint folder (needs model.zip and env_config.json)"
+        )
+    rec = json.loads(rec_file.read_text())
+    src_algo = rec.get("algo")
+    allowed = {"ppo": ("ppo",), "psd": ("ppo", "psd")}[cfg.algo]
+    if src_algo not in allowed:
+        raise ConfigError(
+            f"init_from: {source} holds a {src_algo!r} policy; {cfg.algo} can start from "
+            f"{' or '.join(allowed)}"
+        )
+    src_env = VelocityEnvConfig.from_mapping(rec["env"])
+    for key in INIT_FROM_KEEP:
+        a, b = getattr(src_env, key), getattr(cfg.env, key)
+        if a != b:
+            raise ConfigError(
+                f"init_from: {source} was trained with env.{key} = {a!r}, this config has {b!r}"
+            )
+    _, params, _ = load_from_zip_file(model_file, device="cpu")
+    assert params is not None
+    src_state: dict[str, torch.Tensor] = dict(params["policy"])
+    target = model.policy.state_dict()
+    new_state: dict[str, torch.Tensor] = {}
+    for key, t in target.items():
+        if key not in src_state:
+            raise ConfigError(f"init_from: {source} lacks the policy tensor {key!r}")
+        s = src_state[key]
+        if s.shape == t.shape:
+            new_state[key] = s.clone()
+        elif (
+            key.endswith("conv1.weight") and s.shape[0] == t.shape[0] and s.shape[2:] == t.shape[2:]
+        ):
+            if s.shape[1] > t.shape[1]:
+                raise ConfigError(
+                    f"init_from: {source}'s costmap has {s.shape[1]} channels, this config "
+                    f"{t.shape[1]}; channels can be added (PPO -> PSD), not removed"
+                )
+            w = torch.zeros_like(t)
+            w[:, : s.shape[1]] = s
+            new_state[key] = w
+        else:
+            raise ConfigError(
+                f"init_from: policy tensor {key!r} is {tuple(s.shape)} in {source} but "
+                f"{tuple(t.shape)} here (network config differs)"
+            )
+    model.policy.load_state_dict(new_state)
+    return {
+        "source": str(source),
+        "source_algo": src_algo,
+        "source_env_steps": rec.get("env_steps"),
+        "source_wall_s": rec.get("wall_s"),
+        "source_gradient_steps": rec.get("gradient_steps"),
+    }
 
 
 def _algo_class(cfg: VelocityTrainConfig) -> Any:
@@ -548,12 +633,16 @@ def train(
     out_dir: str | Path = "runs/velocity",
     progress: bool = True,
     resume: bool = True,
+    init_from: str | Path | None = None,
 ) -> Path:
     """Train ``algo`` (ppo | sac | psd) and return the output folder.
 
     ``config`` is a :class:`VelocityTrainConfig`, a YAML path or a config name (``quick``,
     ``speed_0.2``; see :func:`load_config`). With ``resume`` and a checkpoint in ``out_dir``,
-    training continues from it (steps, curriculum stage, replay buffer)."""
+    training continues from it (steps, curriculum stage, replay buffer). ``init_from`` (a
+    PPO/PSD checkpoint folder) starts a new run from that policy's weights
+    (:func:`init_from_checkpoint`; ignored when ``out_dir`` already holds a checkpoint);
+    ``out_dir/init_from.json`` records the source and its training budget."""
     import torch
 
     cfg = config if isinstance(config, VelocityTrainConfig) else load_config(config, algo)
@@ -583,6 +672,9 @@ def train(
             print(f"resuming from {ck} at {model.num_timesteps} steps, stage {tracker.stage.name}")
         else:
             model = build_model(cfg, env, seed, tb)
+            if init_from is not None:
+                rec = init_from_checkpoint(model, cfg, Path(init_from))
+                (out / "init_from.json").write_text(json.dumps(rec, indent=1))
             (ck / "resumed_from_s.txt").unlink(missing_ok=True)
             reset = True
         use_update_threads(model, cfg)
@@ -617,6 +709,11 @@ def train(
                 "gradient_steps": grad_steps,
                 "sb3_n_updates": n_updates,
                 "curriculum": tracker.state_dict(),
+                **(
+                    {"init_from": json.loads((out / "init_from.json").read_text())}
+                    if (out / "init_from.json").exists()
+                    else {}
+                ),
             },
         )
     finally:
@@ -644,6 +741,12 @@ def add_velocity_train_args(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--no-resume", action="store_true", help="start from scratch even if OUT has a checkpoint"
     )
+    parser.add_argument(
+        "--init-from",
+        default=None,
+        metavar="CHECKPOINT_DIR",
+        help="ppo/psd: start from a PPO/PSD checkpoint folder's policy weights",
+    )
 
 
 def run_velocity_train(args: argparse.Namespace) -> int:
@@ -660,6 +763,7 @@ def run_velocity_train(args: argparse.Namespace) -> int:
         out_dir=out,
         progress=not args.no_progress,
         resume=not args.no_resume,
+        init_from=getattr(args, "init_from", None),
     )
     rec = json.loads((path / "env_config.json").read_text())
     print(

@@ -37,7 +37,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--init-from",
         default=None,
         metavar="RUN_DIR",
-        help="pathrl: fine-tune from another run's checkpoint (when --out has none yet)",
+        help="pathrl: fine-tune from another PathRL run's checkpoint; ppo/psd: start from a "
+        "PPO/PSD checkpoint folder's policy (PPO -> PSD adds the pedestrian-map inputs with zero "
+        "weights); only when --out has no checkpoint yet",
     )
     p.set_defaults(func=run_train)
     return p
@@ -47,10 +49,10 @@ def run_train(args: argparse.Namespace) -> int:
     if args.algo != "pathrl":
         from navkit.learned.velocity_train import run_velocity_train
 
-        if args.init_from:
+        if args.init_from and args.algo == "sac":
             from navkit.config import ConfigError
 
-            raise ConfigError(f"--init-from: supported for pathrl only, not {args.algo}")
+            raise ConfigError("--init-from: supported for pathrl, ppo and psd, not sac")
         return run_velocity_train(args)
     import dataclasses
 

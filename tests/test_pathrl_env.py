@@ -394,6 +394,31 @@ def test_mirror_augmentation_matches_mirrored_scene() -> None:
     assert torch.equal(g0["goal"], t(o0)["goal"]) and np.allclose(ga[0].numpy(), a)
 
 
+def test_mirror_on_uint8_costmaps_in_place_equals_mirror_after_float_conversion() -> None:
+    """SharedEncoderSAC mirrors the sampled uint8 batch in place, then converts to float."""
+    import torch
+    from navkit.learned.sac import mirror_batch
+
+    gen = torch.Generator().manual_seed(0)
+
+    def batch() -> dict[str, torch.Tensor]:
+        return {
+            "costmap": torch.randint(0, 256, (4, 3, 84, 84), dtype=torch.uint8, generator=gen),
+            "goal": torch.randn(4, 9, generator=gen),
+        }
+
+    o, o2, a = batch(), batch(), torch.randn(4, 3, generator=gen)
+    ref = mirror_batch(
+        {k: v.float() for k, v in o.items()}, {k: v.float() for k, v in o2.items()}, a, 2
+    )
+    got = mirror_batch(o, o2, a.clone(), 2, inplace=True)
+    for r, g in zip(ref[:2], got[:2], strict=True):
+        assert g["costmap"].dtype == torch.uint8
+        assert torch.equal(g["costmap"].float(), r["costmap"]) and torch.equal(g["goal"], r["goal"])
+    assert torch.equal(got[2], ref[2])
+    assert not torch.equal(got[0]["costmap"][:2], got[0]["costmap"][:2].flip(-1))  # not trivial
+
+
 def test_shipped_checkpoint_loads_with_its_metadata() -> None:
     from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner, metadata_path
 

@@ -375,28 +375,47 @@ def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None
         card_main(["ppo", folder, "--eval", str(tmp_path / "eval.json")])
 
 
-def test_update_threads_apply_only_inside_the_update() -> None:
+def test_update_threads_apply_only_inside_the_update_and_the_model_still_saves(
+    tmp_path: pathlib.Path,
+) -> None:
     import dataclasses
 
     import torch
-    from navkit.learned.velocity_train import load_config, use_update_threads
+    from navkit.learned import velocity_train as vt
+    from stable_baselines3 import PPO
 
     seen: list[int] = []
-
-    class FakePPO:
-        def train(self) -> None:
-            seen.append(torch.get_num_threads())
-
     before = torch.get_num_threads()
     try:
-        cfg = dataclasses.replace(load_config(None, "ppo"), torch_threads=1, update_threads=2)
+        cfg = dataclasses.replace(
+            vt.load_config("quick", "ppo"),
+            n_envs=1,
+            vec_env="dummy",
+            torch_threads=1,
+            update_threads=2,
+        )
         torch.set_num_threads(1)
-        m = FakePPO()
-        use_update_threads(m, cfg)
+        env = vt.make_vec_env(cfg, 0)
+        m = vt.build_model(cfg, env, 0, None)
+        m.train = lambda: seen.append(torch.get_num_threads())  # type: ignore[method-assign]
+        vt.use_update_threads(m, cfg)
         m.train()
         assert seen == [2] and torch.get_num_threads() == 1
-        sac = FakePPO()
-        use_update_threads(sac, dataclasses.replace(load_config(None, "sac"), update_threads=2))
+        # the wrapper closes over the model: saving must leave it out (it once failed to
+        # pickle the SubprocVecEnv's processes)
+        m.save(tmp_path / "m.zip")
+        loaded = PPO.load(tmp_path / "m.zip", device="cpu")
+        assert "train" not in vars(loaded)
+        env.close()
+
+        class FakeSAC:
+            def train(self) -> None:
+                seen.append(torch.get_num_threads())
+
+        sac = FakeSAC()
+        vt.use_update_threads(
+            sac, dataclasses.replace(vt.load_config(None, "sac"), update_threads=2)
+        )
         sac.train()
         assert seen == [2, 1]  # SAC interleaves updates with collection: left alone
     finally:
