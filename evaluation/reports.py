@@ -96,8 +96,11 @@ ABLATION_REWARD: dict[str, str] = {
 #: Our own ablation (not in the paper): how the action maps to the control points.
 ABLATION_ACTION_MAP: dict[str, str] = {
     "PathRL, box map (session 2)": "pathrl:checkpoint=box",
-    "PathRL, second-difference map": "pathrl",
+    "PathRL, second-difference map": "pathrl:checkpoint=sd_final",
+    "PathRL, second-difference map, 74k snapshot (default)": "pathrl",
 }
+"""The first two rows are the final checkpoints of two runs that differ only in the map; the
+third is the shipped default, a snapshot of the second run chosen on validation seeds."""
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",
