@@ -91,8 +91,11 @@ def ship(
     run_state_p = run / "checkpoint" / "state.json"
     run_state = json.loads(run_state_p.read_text()) if run_state_p.exists() else {}
     snap_p = Path(model).parent / "state.json"  # a snapshot carries its own training state
-    snapshot = snap_p.exists() and snap_p.resolve() != run_state_p.resolve()
-    state = json.loads(snap_p.read_text()) if snapshot else run_state
+    snap_state = json.loads(snap_p.read_text()) if snap_p.exists() else {}
+    snapshot = bool(snap_state) and snap_state.get("num_timesteps") != run_state.get(
+        "num_timesteps"
+    )
+    state = snap_state if snapshot else run_state
     best_p = Path(model).parent / "eval.json"
     best = json.loads(best_p.read_text()) if best_p.exists() else {}
     dst = CHECKPOINT_DIR / f"{name}.zip"

@@ -49,6 +49,12 @@ def test_card_reports_the_shipped_models_own_training_state(
             json.dumps({"num_timesteps": 1234, "n_updates": 567, "wall_time": 89.0})
         )
         model = snap / "model.zip"
+    else:  # the run's final model, with the end state beside it (``<out>/final``)
+        final = run / "final"
+        final.mkdir()
+        (final / "model.zip").write_bytes(b"final")
+        (final / "state.json").write_text((run / "checkpoint" / "state.json").read_text())
+        model = final / "model.zip"
     dst = ship(run, model, "x", "navkit train pathrl --seed 3", RESULTS)
     card = (tmp_path / "ckpts" / "x.md").read_text()
     assert dst.read_bytes() == model.read_bytes()
