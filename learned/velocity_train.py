@@ -313,27 +313,17 @@ INIT_FROM_KEEP = ("max_speed", "max_steer", "goal_scale", "include_velocity")
 the goal/actuator observation); the costmap may only gain PSD's pedestrian channels."""
 
 
-def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
-    """Load the policy weights of the PPO/PSD checkpoint folder ``source`` (``model.zip`` and
-    ``env_config.json``, e.g. ``learned/checkpoints/ppo``) into ``model``, a freshly built
-    PPO/PSD model of ``cfg``; returns the record written to ``init_from.json``.
-
-    From a PPO source into PSD, the first convolution's weights for the three extra
-    pedestrian-map channels are zero, so the new policy computes exactly the source's
-    actions and values until training changes them (tested). Every other tensor must have
-    the same shape (same network config). Counters and the optimizer start fresh; the
-    source's steps and wall time are recorded so the model card can state the total."""
-    import torch
-    from stable_baselines3.common.save_util import load_from_zip_file
-
+def check_init_source(cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
+    """Refuse an ``init_from`` source that ``cfg`` cannot start from (before anything is
+    written): not a checkpoint folder, another algorithm, other action scaling or goal
+    observation. Returns the source's ``env_config.json`` record."""
     if cfg.algo not in ("ppo", "psd"):
         raise ConfigError(f"init_from: supported for ppo and psd, not {cfg.algo}")
-    model_file, rec_file = source / "model.zip", source / "env_config.json"
-    if not (model_file.exists() and rec_file.exists()):
+    if not ((source / "model.zip").exists() and (source / "env_config.json").exists()):
         raise ConfigError(
             f"init_from: {source} is not a checkpoint folder (needs model.zip and env_config.json)"
         )
-    rec = json.loads(rec_file.read_text())
+    rec: dict[str, Any] = json.loads((source / "env_config.json").read_text())
     src_algo = rec.get("algo")
     allowed = {"ppo": ("ppo",), "psd": ("ppo", "psd")}[cfg.algo]
     if src_algo not in allowed:
@@ -348,6 +338,25 @@ def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> 
             raise ConfigError(
                 f"init_from: {source} was trained with env.{key} = {a!r}, this config has {b!r}"
             )
+    return rec
+
+
+def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
+    """Load the policy weights of the PPO/PSD checkpoint folder ``source`` (``model.zip`` and
+    ``env_config.json``, e.g. ``learned/checkpoints/ppo``) into ``model``, a freshly built
+    PPO/PSD model of ``cfg``; returns the record written to ``init_from.json``.
+
+    From a PPO source into PSD, the first convolution's weights for the three extra
+    pedestrian-map channels are zero, so the new policy computes exactly the source's
+    actions and values until training changes them (tested). Every other tensor must have
+    the same shape (same network config). Counters and the optimizer start fresh; the
+    source's steps and wall time are recorded so the model card can state the total."""
+    import torch
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    rec = check_init_source(cfg, source)
+    src_algo = rec.get("algo")
+    model_file = source / "model.zip"
     _, params, _ = load_from_zip_file(model_file, device="cpu")
     assert params is not None
     src_state: dict[str, torch.Tensor] = dict(params["policy"])
@@ -648,6 +657,8 @@ def train(
     cfg = config if isinstance(config, VelocityTrainConfig) else load_config(config, algo)
     if cfg.algo != algo:
         raise ConfigError(f"config algo {cfg.algo!r} does not match {algo!r}")
+    if init_from is not None:
+        check_init_source(cfg, Path(init_from))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.torch_threads)

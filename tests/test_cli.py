@@ -1,5 +1,7 @@
 """CLI: one clear line and exit 2 on bad input; run prints metrics and plots."""
 
+import os
+
 import pytest
 
 from navkit.cli import main
@@ -38,6 +40,11 @@ def test_run_empty_reaches_goal_and_plots(tmp_path, capsys):
         ),
         (["run", "--planner", "straight", "--scenario", "nowhere"], "unknown family"),
         (["run", "--planner", "straight:foo=1", "--scenario", "empty"], "unknown key"),
+        (["train", "sac", "--init-from", "somewhere"], "not sac"),
+        (
+            ["train", "psd", "--init-from", "nowhere", "--out", "never-written"],
+            "nowhere is not a checkpoint folder",
+        ),
     ],
 )
 def test_errors_are_one_line_exit_2(argv, needle, capsys):
@@ -45,6 +52,7 @@ def test_errors_are_one_line_exit_2(argv, needle, capsys):
     err = capsys.readouterr().err
     assert needle in err
     assert err.count("\n") == 1 and "Traceback" not in err
+    assert not os.path.exists("never-written")  # refused before anything was written
 
 
 def test_bad_yaml(tmp_path, capsys):
