@@ -268,9 +268,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", default="")
     p.add_argument("--families", default="static4,static16,static24,dyn4x4,ped6")
     p.add_argument("--episodes", type=int, default=200)
+    p.add_argument(
+        "--first-seed",
+        type=int,
+        default=0,
+        help="first scenario seed (default 0, the held-out test; 5000+ is validation)",
+    )
     p.add_argument("--out", default=None, help="write the table as JSON here")
     a = p.parse_args(argv)
-    res = evaluate_checkpoint(a.algo, a.checkpoint or None, a.families.split(","), a.episodes)
+    res = evaluate_checkpoint(
+        a.algo, a.checkpoint or None, a.families.split(","), a.episodes, a.first_seed
+    )
     print(
         f"{'family':10s} {'n':>4s} {'SUCC':>6s} {'COLL':>6s} {'T/O':>6s} {'CUR':>6s} "
         f"{'LEN':>6s} {'TIME':>6s} {'dTheta':>7s}"
