@@ -196,6 +196,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.results:
         res: dict[str, dict[str, float]] = {}
         for f in a.results.split(","):
+            if not Path(f).is_file():
+                p.error(f"--results: no file {f}")
             res.update(json.loads(Path(f).read_text()))
     else:
         res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed)
