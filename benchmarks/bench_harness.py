@@ -8,10 +8,11 @@
    speed-up = median(1 worker) / median(2 workers).
 3. The same scaling with a CPU-bound fake episode of fixed length (``--fake-ms``), which
    isolates the harness's own overhead (IPC, store commits, progress) from the simulator.
-4. The machine's own ceiling, without navkit: a fixed CPU-bound workload (a pure-Python loop,
-   and a NumPy one) timed in one process alone and in two processes at once; ceiling =
-   2 x t(alone) / t(two at once). On a machine whose two vCPUs share a physical core or
-   memory bandwidth this is below 2, and no process layout of the harness can beat it.
+4. The machine's own ceiling, without navkit: fixed workloads (a pure-Python loop, a NumPy
+   loop on cache-sized arrays, and one streaming 32 MB arrays) timed in one process alone
+   and in two processes at once; ceiling = 2 x t(alone) / t(two at once). Where the two
+   vCPUs share a physical core, caches or memory bandwidth this is below 2 for the affected
+   kind of work, and no process layout of the harness can beat it.
 
 The machine is shared; read the numbers as noisy.
 """
@@ -116,13 +117,29 @@ def _busy_numpy(n: int) -> float:
     return time.perf_counter() - t0
 
 
+def _busy_memory(n: int) -> float:
+    """Streams 32 MB arrays (far beyond the 2 MB of L2 per core): bandwidth-bound."""
+    a = np.ones(4_000_000)
+    b = np.empty_like(a)
+    t0 = time.perf_counter()
+    for _ in range(n):
+        np.multiply(a, 1.0000001, out=b)
+        np.add(b, 1e-9, out=a)
+    return time.perf_counter() - t0
+
+
 def machine_ceiling(reps: int) -> None:
     """Item 4 of the module docstring: 1 vs 2 concurrent processes on a fixed workload."""
     import multiprocessing
 
     ctx = multiprocessing.get_context("spawn")
     print("machine ceiling (no navkit): fixed workload, 1 process alone vs 2 at once")
-    for name, fn, n in (("python loop", _busy_python, 6_000_000), ("numpy", _busy_numpy, 20_000)):
+    workloads = (
+        ("python loop", _busy_python, 6_000_000),
+        ("numpy small", _busy_numpy, 20_000),
+        ("numpy 32 MB", _busy_memory, 150),
+    )
+    for name, fn, n in workloads:
         alone, pair = [], []
         with ctx.Pool(2) as pool:
             for _ in range(reps):
