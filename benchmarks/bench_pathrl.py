@@ -55,6 +55,23 @@ def _stats(ts: list[float]) -> tuple[float, float]:
     return float(np.median(a)), float(np.percentile(a, 95))
 
 
+def fill_replay(model: Any, env: _RandomEnv, n: int = 2000, seed: int | None = None) -> None:
+    """Add ``n`` random PathRL-layout transitions to ``model``'s replay buffer."""
+    obs = env.reset(seed=seed)[0]
+    buf: Any = model.replay_buffer
+    for _ in range(n):
+        nxt = env._obs()
+        buf.add(
+            {k: v[None] for k, v in obs.items()},
+            {k: v[None] for k, v in nxt.items()},
+            np.zeros((1, 3), np.float32),
+            np.zeros(1),
+            np.zeros(1),
+            [{}],
+        )
+        obs = nxt
+
+
 def bench_grad(variant: str, batch: int, steps: int) -> None:
     from navkit.learned.networks import count_parameters, policy_kwargs
     from navkit.learned.sac import SharedEncoderSAC
@@ -82,19 +99,7 @@ def bench_grad(variant: str, batch: int, steps: int) -> None:
         model.mirror_augment = True  # type: ignore[attr-defined]
     if variant.endswith("channels_last"):
         model.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]
-    obs = env.reset()[0]
-    for _ in range(2000):
-        nxt = env._obs()
-        buf: Any = model.replay_buffer
-        buf.add(
-            {k: v[None] for k, v in obs.items()},
-            {k: v[None] for k, v in nxt.items()},
-            np.zeros((1, 3), np.float32),
-            np.zeros(1),
-            np.zeros(1),
-            [{}],
-        )
-        obs = nxt
+    fill_replay(model, env)
     from stable_baselines3.common.logger import configure
 
     model.set_logger(configure(None, []))

@@ -62,18 +62,7 @@ def _model(cls: Any) -> Any:
         seed=0,
     )
     m.mirror_augment = True
-    obs = env.reset(seed=0)[0]
-    for _ in range(2000):
-        nxt = env._obs()
-        m.replay_buffer.add(
-            {k: v[None] for k, v in obs.items()},
-            {k: v[None] for k, v in nxt.items()},
-            np.zeros((1, 3), np.float32),
-            np.zeros(1),
-            np.zeros(1),
-            [{}],
-        )
-        obs = nxt
+    bench_pathrl.fill_replay(m, env, seed=0)
     m.set_logger(configure(None, []))
     return m
 

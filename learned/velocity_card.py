@@ -91,13 +91,15 @@ def render_card(
     src = rec.get("init_from")
     if src:
         src_wall = float(src.get("source_wall_s") or 0.0)
+        src_steps = int(src.get("source_env_steps") or 0)
+        total_wall = wall + src_wall
         lines.append(
             f"- Started from the {src.get('source_algo')} checkpoint `{src.get('source')}` "
-            f"(`--init-from`: {int(src.get('source_env_steps') or 0):,} env steps, "
+            f"(`--init-from`: {src_steps:,} env steps, "
             f"{int(src.get('source_gradient_steps') or 0):,} gradient steps, {src_wall:,.0f} s "
             "of its own training). The figures above count this run only; in all "
-            f"{steps + int(src.get('source_env_steps') or 0):,} env steps and "
-            f"{wall + src_wall:,.0f} s ({(wall + src_wall) / 60:.0f} min) of training."
+            f"{steps + src_steps:,} env steps and {total_wall:,.0f} s ({total_wall / 60:.0f} min) "
+            "of training."
         )
     evs = _events(run)
     promos = [e for e in evs if "promotion" in e]

@@ -49,10 +49,8 @@ def run_train(args: argparse.Namespace) -> int:
     if args.algo != "pathrl":
         from navkit.learned.velocity_train import run_velocity_train
 
-        if args.init_from and args.algo == "sac":
-            from navkit.config import ConfigError
-
-            raise ConfigError("--init-from: supported for pathrl, ppo and psd, not sac")
+        # --init-from for sac is refused by velocity_train.check_init_source, before --out
+        # is touched
         return run_velocity_train(args)
     import dataclasses
 
