@@ -36,6 +36,24 @@ feasible with ``S_MAX = 0.13`` m: ``2 * 0.13 / (3 d^2) = 4.875 <= 5`` 1/m, the a
 ``tests/test_bezier.py`` checks. It reaches ``h3 = 0.55`` m and an end heading of 67 degrees,
 with ``h1`` (the start tangent, as in the box) kept within ``h_max``.
 
+Steering-relative action map (``action_map="steering_relative"``, session 5). With the two
+maps above a path's start curvature ``k(0) = (2/3) d s1 / (d^2 + h1^2)^(3/2)`` and its start
+tangent depend on the action alone, so every hand-over from one path to the next can jump the
+steering: in the shipped model 42 % of the summed steering change happened at the hand-over
+step (mean jump 0.13 rad against 0.03 within a path). This map makes the path continue the
+robot's current front-wheel angle ``delta`` (curvature ``k_now = tan(delta) / L``)::
+
+    h1 = a1 h1_rel                                      (a small start-tangent offset)
+    s1 = clip(1.5 (d^2 + h1^2)^(3/2) / d * (k_now + a2 k_jump), -s_max, s_max)
+    s2 = clip(s1 + 2 a3 s_max, -s_max, s_max)
+
+so ``a2 = 0`` starts the path exactly at the current curvature (``k(0) = k_now`` while it
+is within the bound) and ``a2 = +-1`` allows a jump of ``k_jump`` [1/m]; ``a3`` sets the
+end curvature anywhere in the feasible range (``a3 = 0`` keeps the start curvature: about
+an arc). Since ``|s1|, |s2| <= s_max``, the ``second_difference`` bound
+``2 s_max / (3 d^2)`` holds for every action and steering (tested). It is odd in
+``(a, k_now)`` jointly, so the mirror augmentation negates the steering observation too.
+
 Rewards (paper, "Reward Function"): ``r_curvature = -eps1 * sum_{i=0..N} k(i/N)`` with
 ``N = 100`` and ``eps1 = 0.4``; ``r_straight = eps2 * (L_min - L)`` with ``eps2 = 200`` and
 ``L_min = 3 d = 0.4`` m the length of the straight path (the shortest path in the box); the
@@ -64,9 +82,15 @@ curvature <= 5 1/m (the default robot's limit); see the module docstring."""
 S_MAX: float = 0.13
 """Second-difference range ``s_max`` [m] of the ``second_difference`` action map: every path
 has curvature <= ``2 s_max / (3 d^2)`` = 4.875 1/m; see the module docstring."""
-ACTION_MAPS: tuple[str, ...] = ("box", "second_difference")
+H1_REL: float = 0.01
+"""Range [m] of the first lateral offset in the ``steering_relative`` map (a start-tangent
+offset of at most 4.3 degrees)."""
+K_JUMP: float = 0.75
+"""Largest start-curvature change [1/m] against the current steering in the
+``steering_relative`` map (a front-wheel angle change of about 0.15 rad at L = 0.2 m)."""
+ACTION_MAPS: tuple[str, ...] = ("box", "second_difference", "steering_relative")
 """Known maps from the normalised action to the lateral offsets."""
-ActionMap = Literal["box", "second_difference"]
+ActionMap = Literal["box", "second_difference", "steering_relative"]
 N_CURVATURE: int = 100
 """``N``: the curvature sum runs over ``t = i / N``, ``i = 0..N``."""
 LENGTH_SAMPLES: int = 1000
@@ -83,15 +107,31 @@ def _check_action(action: FloatArray) -> FloatArray:
 
 
 def lateral_offsets(
-    a: FloatArray, h_max: float = H_MAX, action_map: str = "box", s_max: float = S_MAX
+    a: FloatArray,
+    h_max: float = H_MAX,
+    action_map: str = "box",
+    s_max: float = S_MAX,
+    kappa_now: float = 0.0,
+    h1_rel: float = H1_REL,
+    k_jump: float = K_JUMP,
+    d: float = D_LONG,
 ) -> FloatArray:
-    """Lateral offsets ``(h1, h2, h3)`` [m] of a clipped action under ``action_map``."""
+    """Lateral offsets ``(h1, h2, h3)`` [m] of a clipped action under ``action_map``;
+    ``kappa_now`` [1/m] (signed, the robot's current path curvature), ``h1_rel`` [m] and
+    ``k_jump`` [1/m] only matter to ``steering_relative``."""
     if action_map == "box":
         return a * h_max
-    if action_map == "second_difference":
-        h1 = a[0] * h_max
-        h2 = 2.0 * h1 + a[1] * s_max
-        h3 = 2.0 * h2 - h1 + a[2] * s_max
+    if action_map in ("second_difference", "steering_relative"):
+        if action_map == "second_difference":
+            h1 = a[0] * h_max
+            s1, s2 = a[1] * s_max, a[2] * s_max
+        else:
+            h1 = a[0] * h1_rel
+            c = (d * d + h1 * h1) ** 1.5 / d
+            s1 = min(max(1.5 * c * (kappa_now + a[1] * k_jump), -s_max), s_max)
+            s2 = min(max(s1 + 2.0 * a[2] * s_max, -s_max), s_max)
+        h2 = 2.0 * h1 + s1
+        h3 = 2.0 * h2 - h1 + s2
         return np.array([h1, h2, h3])
     raise ConfigError(f"action_map: unknown {action_map!r}; known: {list(ACTION_MAPS)}")
 
@@ -102,14 +142,20 @@ def control_points(
     d: float = D_LONG,
     action_map: str = "box",
     s_max: float = S_MAX,
+    kappa_now: float = 0.0,
+    h1_rel: float = H1_REL,
+    k_jump: float = K_JUMP,
 ) -> FloatArray:
-    """The four Bézier control points ``(4, 2)`` [m] in the robot frame for ``action``.
+    """The four Bézier control points ``(4, 2)`` [m] in the robot frame for ``action``
+    (``kappa_now`` [1/m]: the robot's current curvature, for ``steering_relative``).
 
     The action is clipped to ``[-1, 1]`` (SAC's squashed output already is)."""
     a = np.clip(_check_action(action), -1.0, 1.0)
+    if not math.isfinite(kappa_now):
+        raise ConfigError(f"kappa_now: must be finite, got {kappa_now}")
     pts = np.zeros((N_CTRL + 1, 2))
     pts[1:, 0] = d * np.arange(1, N_CTRL + 1)
-    pts[1:, 1] = lateral_offsets(a, h_max, action_map, s_max)
+    pts[1:, 1] = lateral_offsets(a, h_max, action_map, s_max, kappa_now, h1_rel, k_jump, d)
     return pts
 
 
@@ -162,10 +208,14 @@ def world_poses(ctrl: FloatArray, pose: FloatArray, samples: int = 41) -> FloatA
 
 
 def max_curvature(
-    action: FloatArray, h_max: float = H_MAX, samples: int = 401, action_map: str = "box"
+    action: FloatArray,
+    h_max: float = H_MAX,
+    samples: int = 401,
+    action_map: str = "box",
+    kappa_now: float = 0.0,
 ) -> float:
     """Largest curvature [1/m] along the path of ``action`` (dense ``t`` grid)."""
-    ctrl = control_points(action, h_max, action_map=action_map)
+    ctrl = control_points(action, h_max, action_map=action_map, kappa_now=kappa_now)
     return float(curvature(ctrl, np.linspace(0, 1, samples)).max())
 
 

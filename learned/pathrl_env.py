@@ -7,9 +7,11 @@ environment turns it into a world-frame path from the robot's pose and lets the 
 option ends when the path is done; it is *interrupted* early (the paper's safety
 interruption) as soon as the footprint comes within ``safety_distance`` of an obstacle,
 agent or wall, and of course on collision, arrival or time-out. ``info["control_steps"]``
-says how many 0.1 s control steps the option took.
+says how many 0.1 s control steps the option took and ``info["steering"]`` the front-wheel
+angle [rad] applied at each of them.
 
-Observation ``{"costmap": (3, 84, 84) uint8, "goal": (9,) float32}``: three *path-based*
+Observation ``{"costmap": (3, 84, 84) uint8, "goal": (9,) float32}`` (``(12,)`` with
+``observe_steering``, which appends ``delta / max_steer`` to every frame): three *path-based*
 frames (paper, "State Space"): the costmap and relative goal recorded at the start of the
 path before last, at the start of the last path and now, oldest first
 (``s_{t-(tau1+tau2)}, s_{t-tau1}, s_t``); at reset all three are the initial frame. The
@@ -53,7 +55,8 @@ from navkit.learned import bezier
 from navkit.config import ConfigError, from_mapping, require
 from navkit.followers.pure_pursuit import PurePursuit
 from navkit.paths import TrackedPath
-from navkit.planning import PathPlan
+from navkit.planning import PATH_EXTENSIONS, PathPlan
+from navkit.robot import RobotConfig
 from navkit.scenarios import FAMILIES, Scenario, make_scenario
 from navkit.sensing import SensorConfig, relative_goal
 from navkit.sim import Simulation
@@ -84,6 +87,18 @@ class PathRLEnvConfig:
     turns)."""
     s_max: float = bezier.S_MAX
     """Second-difference range [m] of the ``second_difference`` map."""
+    h1_rel: float = bezier.H1_REL
+    """Range [m] of the first lateral offset of the ``steering_relative`` map."""
+    k_jump: float = bezier.K_JUMP
+    """Largest start-curvature change [1/m] of the ``steering_relative`` map."""
+    observe_steering: bool = False
+    """Append the front-wheel angle ``delta / max_steer`` to each frame's goal vector (4
+    entries per frame instead of 3); the ``steering_relative`` map needs it."""
+    path_extension: Literal["straight", "arc"] = "straight"
+    """How the follower continues a path past its end (``PathPlan.extension``): pure
+    pursuit's 0.45 m look-ahead at 0.6 m/s reaches past every 0.4 m path, so ``straight``
+    makes each path end in a straightening of the wheels and the next path steer again;
+    ``arc`` continues along the path's end curvature."""
     safety_distance: float = 0.1
     """Interrupt the option when the footprint clearance falls below this [m]."""
     r_goal: float = 500.0
@@ -123,26 +138,65 @@ class PathRLEnvConfig:
             f"unknown {self.action_map!r}; known: {list(bezier.ACTION_MAPS)}",
         )
         require(self.s_max > 0, "s_max", "must be positive")
+        require(self.h1_rel >= 0, "h1_rel", "must be >= 0")
+        require(self.k_jump >= 0, "k_jump", "must be >= 0")
+        require(
+            self.action_map != "steering_relative" or self.observe_steering,
+            "observe_steering",
+            "must be true with action_map steering_relative (the action is relative to the "
+            "steering, so the policy must see it)",
+        )
+        require(
+            self.path_extension in PATH_EXTENSIONS,
+            "path_extension",
+            f"unknown {self.path_extension!r}; known: {list(PATH_EXTENSIONS)}",
+        )
         require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
         require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
         require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
         require(self.steer_change_penalty >= 0, "steer_change_penalty", "must be >= 0")
 
-    def control_points(self, action: np.ndarray) -> np.ndarray:
-        """Bézier control points ``(4, 2)`` [m] (robot frame) of ``action`` under this map."""
+    @property
+    def goal_dim(self) -> int:
+        """Entries per frame of the goal vector (3, or 4 with ``observe_steering``)."""
+        return GOAL_DIM + int(self.observe_steering)
+
+    def control_points(
+        self, action: np.ndarray, delta: float = 0.0, robot: RobotConfig | None = None
+    ) -> np.ndarray:
+        """Bézier control points ``(4, 2)`` [m] (robot frame) of ``action`` under this map,
+        for a robot whose front wheels are at ``delta`` [rad] (``steering_relative`` only)."""
+        kappa_now = math.tan(delta) / (robot or RobotConfig()).wheelbase
         return bezier.control_points(
-            action, self.h_max, action_map=self.action_map, s_max=self.s_max
+            action,
+            self.h_max,
+            action_map=self.action_map,
+            s_max=self.s_max,
+            kappa_now=kappa_now,
+            h1_rel=self.h1_rel,
+            k_jump=self.k_jump,
         )
 
+    def frame_vector(self, rel_goal: np.ndarray, delta: float, robot: RobotConfig) -> np.ndarray:
+        """One frame's goal vector: :func:`encode_goal` of the relative goal, plus
+        ``delta / max_steer`` with ``observe_steering``."""
+        g = encode_goal(rel_goal, self.goal_scale)
+        if not self.observe_steering:
+            return g
+        return np.append(g, np.float32(delta / robot.max_steer)).astype(np.float32)
 
-def observation_space(sensor: SensorConfig | None = None) -> gym.spaces.Dict:
+
+def observation_space(
+    sensor: SensorConfig | None = None, config: PathRLEnvConfig | None = None
+) -> gym.spaces.Dict:
     """The Dict observation space of PathRL (also what a checkpoint must match)."""
     n = (sensor or SensorConfig()).costmap_size
+    gdim = (config or PathRLEnvConfig()).goal_dim
     return gym.spaces.Dict(
         {
             "costmap": gym.spaces.Box(0, 255, (N_FRAMES, n, n), np.uint8),
-            "goal": gym.spaces.Box(-10.0, 10.0, (N_FRAMES * GOAL_DIM,), np.float32),
+            "goal": gym.spaces.Box(-10.0, 10.0, (N_FRAMES * gdim,), np.float32),
         }
     )
 
@@ -175,7 +229,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             config = from_mapping(PathRLEnvConfig, config, "env")
         self.config: PathRLEnvConfig = config
         self.sensor = sensor or SensorConfig()
-        self.observation_space = observation_space(self.sensor)  # type: ignore[assignment]
+        self.observation_space = observation_space(self.sensor, config)  # type: ignore[assignment]
         self.action_space = action_space()
         self._families = config.families
         self._probs = self._normalise(config.families, config.weights)
@@ -211,8 +265,8 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert sim is not None
         st = sim.robots[0].state
         cm = sim.costmap_renderer.render(sim.scan(0))
-        g = encode_goal(relative_goal(st.x, st.y, st.theta, sim.goals[0]), self.config.goal_scale)
-        return cm, g
+        rel = relative_goal(st.x, st.y, st.theta, sim.goals[0])
+        return cm, self.config.frame_vector(rel, st.delta, sim.scenario.robot)
 
     def _obs(self) -> dict[str, np.ndarray]:
         cms, gs = zip(*self._frames, strict=True)
@@ -272,12 +326,14 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         if sim is None or sc is None:
             raise ConfigError("PathRLEnv.step called before reset")
         a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
-        ctrl = cfg.control_points(a)
+        ctrl = cfg.control_points(a, sim.robots[0].state.delta, sc.robot)
         r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
         length = bezier.path_length(ctrl)
         r_str = cfg.eps2 * (3 * bezier.D_LONG - length) if cfg.use_straight else 0.0
         st = sim.robots[0].state
-        plan = PathPlan(bezier.world_poses(ctrl, st.pose), speed=cfg.speed)
+        plan = PathPlan(
+            bezier.world_poses(ctrl, st.pose), speed=cfg.speed, extension=cfg.path_extension
+        )
         self.last_plan = plan
         tp = TrackedPath(plan)
         self.follower.new_path(tp)
@@ -285,6 +341,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         d0 = math.hypot(st.x - g[0], st.y - g[1])
         steps = 0
         steer_change = 0.0
+        steering: list[float] = []
         outcome: str | None = None
         interrupted = False
         sensor_frames = cfg.frames == "sensor"
@@ -300,6 +357,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             rep = sim.step(cmds)
             steps += 1
             steer_change += abs(sim.robots[0].state.delta - delta_before)
+            steering.append(float(sim.robots[0].state.delta))
             for j in range(1, len(sim.robots)):
                 if sim.active[j] and (rep.collision[j] is not None or rep.reached[j]):
                     sim.active[j] = False
@@ -332,6 +390,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             self._frames.append(self._frame())
         info: dict[str, Any] = {
             "control_steps": steps,
+            "steering": steering,
             "interrupted": interrupted,
             "r_goal": r_goal,
             "r_safe": r_safe,

@@ -34,7 +34,6 @@ from navkit.learned.pathrl_env import (
     N_FRAMES,
     PathRLEnvConfig,
     action_space,
-    encode_goal,
     observation_space,
 )
 
@@ -83,7 +82,7 @@ def write_metadata(
 ) -> Path:
     """Write the sidecar JSON of ``checkpoint`` (env config + layout + ``extra``)."""
     cp = Path(checkpoint)
-    sp = observation_space()
+    sp = observation_space(None, env)
     data = {
         "env": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(env).items()},
         "layout": {
@@ -133,14 +132,6 @@ class PathRLPlanner(Planner):
         data, _, _ = load_from_zip_file(cp, device="cpu", load_data=True)
         if data is None or "observation_space" not in data:
             raise ConfigError(f"pathrl: {cp} is not a stable-baselines3 checkpoint")
-        want_obs = _shapes(observation_space(SensorConfig()))
-        want_act = _shapes(action_space())
-        got_obs, got_act = _shapes(data["observation_space"]), _shapes(data["action_space"])
-        if got_obs != want_obs or got_act != want_act:
-            raise CheckpointMismatchError(
-                f"pathrl: checkpoint {cp} has observation {got_obs} and action {got_act}, but "
-                f"this planner builds observation {want_obs} and action {want_act}"
-            )
         meta_p = metadata_path(cp)
         if not meta_p.exists():
             # Without it the action map, speed and frames would silently take the defaults.
@@ -152,6 +143,15 @@ class PathRLPlanner(Planner):
             )
         env_data = json.loads(meta_p.read_text()).get("env", {})
         self.env_config = from_mapping(PathRLEnvConfig, env_data, "checkpoint env")
+        want_obs = _shapes(observation_space(SensorConfig(), self.env_config))
+        want_act = _shapes(action_space())
+        got_obs, got_act = _shapes(data["observation_space"]), _shapes(data["action_space"])
+        if got_obs != want_obs or got_act != want_act:
+            raise CheckpointMismatchError(
+                f"pathrl: checkpoint {cp} has observation {got_obs} and action {got_act}, but "
+                f"this planner builds observation {want_obs} and action {want_act} from its "
+                f"metadata {meta_p.name}"
+            )
         shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
         model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
         self.model = model
@@ -175,10 +175,8 @@ class PathRLPlanner(Planner):
     def _frame(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
         if obs.costmap is None:
             raise ConfigError("pathrl: the observation has no costmap (needs_costmap is set)")
-        return (
-            np.asarray(obs.costmap, dtype=np.uint8),
-            encode_goal(obs.relative_goal, self.env_config.goal_scale),
-        )
+        vec = self.env_config.frame_vector(obs.relative_goal, obs.state.delta, self._robot)
+        return np.asarray(obs.costmap, dtype=np.uint8), vec
 
     def _policy_obs(self) -> dict[str, np.ndarray]:
         cms, gs = zip(*self._frames, strict=True)
@@ -215,12 +213,13 @@ class PathRLPlanner(Planner):
             self._frames.append(self._frame(obs))
         self._last_sensor_time = obs.time
         a = self.act(self._policy_obs())
-        ctrl = self.env_config.control_points(a)
+        ctrl = self.env_config.control_points(a, obs.state.delta, self._robot)
         st = obs.state
         poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]))
         self.planned_paths.append((obs.time, poses))
         self.actions.append(a)
-        return PlanResult(PlanStatus.OK, PathPlan(poses, speed=self.speed), {"action": a.tolist()})
+        plan = PathPlan(poses, speed=self.speed, extension=self.env_config.path_extension)
+        return PlanResult(PlanStatus.OK, plan, {"action": a.tolist()})
 
     _last_sensor_time: float = -math.inf
 

@@ -71,6 +71,11 @@ class SharedEncoderSAC(SAC):
         x = torch.cat([feats, actions], dim=1)
         return torch.cat([q(x) for q in critic.q_networks], dim=1)
 
+    def _goal_dim(self) -> int:
+        """Entries per frame of the goal vector (3, or 4 with the steering observation)."""
+        space: Any = self.observation_space
+        return int(space["goal"].shape[0]) // 3
+
     @staticmethod
     def _float_obs(obs: Any) -> Any:
         if isinstance(obs, dict):
@@ -96,7 +101,12 @@ class SharedEncoderSAC(SAC):
                 # the sampled tensors are fresh copies: mirror them in place, while the
                 # costmaps are still uint8 (a quarter of the bytes to move of float32)
                 obs, next_obs, actions = mirror_batch(
-                    obs, next_obs, actions, actions.shape[0] // 2, inplace=True
+                    obs,
+                    next_obs,
+                    actions,
+                    actions.shape[0] // 2,
+                    inplace=True,
+                    goal_dim=self._goal_dim(),
                 )
             obs = self._float_obs(obs)
             next_obs = self._float_obs(next_obs)
@@ -162,14 +172,17 @@ def mirror_batch(
     actions: torch.Tensor,
     n_mirror: int,
     inplace: bool = False,
+    goal_dim: int = 3,
 ) -> tuple[dict[str, torch.Tensor], dict[str, torch.Tensor], torch.Tensor]:
     """Mirror the first ``n_mirror`` transitions of a batch left-right (PathRL layout).
 
     The task is symmetric under reflection about the robot's heading: the costmap's
     columns flip (column 0 is the left edge), each relative goal ``(x, y, alpha)`` becomes
-    ``(x, -y, -alpha)`` (goal entries 1, 2 of every frame) and the Bézier lateral offsets
-    negate, ``a -> -a``; the reward is unchanged (curvature, path length, progress and, up
-    to the one-cell rasterisation offset, collisions are mirror-invariant). Doubles the
+    ``(x, -y, -alpha)`` (goal entries 1, 2 of every frame; with ``goal_dim`` 4 the frame's
+    steering entry 3 negates too) and the Bézier lateral offsets negate, ``a -> -a`` (for
+    the ``steering_relative`` map: odd in action and steering jointly); the reward is
+    unchanged (curvature, path length, progress and, up to the one-cell rasterisation
+    offset, collisions are mirror-invariant). Doubles the
     effective data at no cost in gradient computation.
 
     The replay buffer samples rows independently and uniformly, so mirroring the first half
@@ -178,9 +191,11 @@ def mirror_batch(
     gradient step). Returns new tensors and leaves the inputs alone, unless ``inplace``
     (then the inputs are modified and returned: saves two full-batch copies per step)."""
     k = int(n_mirror)
+    if goal_dim not in (3, 4):
+        raise ValueError(f"mirror_batch: goal_dim must be 3 or 4, got {goal_dim}")
     sign = torch.ones(obs["goal"].shape[1], dtype=obs["goal"].dtype)
-    sign[1::3] = -1.0
-    sign[2::3] = -1.0
+    for j in range(1, goal_dim):
+        sign[j::goal_dim] = -1.0
 
     def flip(o: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         cm, g = (o["costmap"], o["goal"]) if inplace else (o["costmap"].clone(), o["goal"].clone())

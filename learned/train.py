@@ -401,7 +401,16 @@ def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path
         else {}
     )
     src_env = from_mapping(PathRLEnvConfig, dict(src_cfg.get("env", {})), "init_from env")
-    for key in ("action_map", "h_max", "s_max", "frames", "speed"):
+    for key in (
+        "action_map",
+        "h_max",
+        "s_max",
+        "h1_rel",
+        "k_jump",
+        "observe_steering",
+        "frames",
+        "speed",
+    ):
         a, b = getattr(src_env, key), getattr(cfg.env, key)
         if a != b:
             raise ConfigError(

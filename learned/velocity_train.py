@@ -170,12 +170,12 @@ def load_config(path: str | Path | None, algo: str) -> VelocityTrainConfig:
     else:
         p = Path(path)
         if not p.exists():
-            cand = CONFIG_DIR / f"velocity_{algo}_{path}.yaml"
-            if not cand.exists():
-                cand = CONFIG_DIR / f"{path}.yaml"
-            if not cand.exists():
-                raise ConfigError(f"config: no file {path!r} (nor {cand.name} in {CONFIG_DIR})")
-            p = cand
+            cands = [CONFIG_DIR / f"velocity_{algo}_{path}.yaml", CONFIG_DIR / f"{path}.yaml"]
+            found = [c for c in cands if c.exists()]
+            if not found:
+                names = " nor ".join(c.name for c in cands)
+                raise ConfigError(f"config: no file {path!r} (nor {names} in {CONFIG_DIR})")
+            p = found[0]
     data = yaml.safe_load(p.read_text()) or {}
     data.setdefault("algo", algo)
     cfg = VelocityTrainConfig.from_mapping(data)
@@ -308,9 +308,12 @@ def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | Non
     )
 
 
-INIT_FROM_KEEP = ("max_speed", "max_steer", "goal_scale", "include_velocity")
-"""Env fields an ``init_from`` source must share with the new run (the action scaling and
-the goal/actuator observation); the costmap may only gain PSD's pedestrian channels."""
+INIT_FROM_KEEP = ("max_steer", "goal_scale", "include_velocity")
+"""Env fields an ``init_from`` source must share with the new run (the steering scaling and
+the goal/actuator observation); the costmap may only gain PSD's pedestrian channels.
+``max_speed`` may differ: the speed action and the speed observation are both fractions of
+it, so a 0.6 m/s policy started at 0.2 m/s drives the same fractions of the new top speed
+(how the 0.2 m/s speed-robustness models start from the shipped baselines)."""
 
 
 def check_init_source(cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:

@@ -76,6 +76,40 @@ class TrackedPath:
         d = self.xy[i + 1] - self.xy[i]
         return np.array([p[0], p[1], math.atan2(d[1], d[0])])
 
+    def end_curvature(self, window: float = 0.1) -> float:
+        """Signed curvature [1/m] (positive: turning left) of the last ``window`` [m] of the
+        path (at most a third of its length): the change of the poses' own headings
+        (interpolated in arc length) over that arc length."""
+        w = min(window, self.length / 3.0)
+        if w <= 1e-9:
+            return 0.0
+        th = np.unwrap(self.poses[:, 2])
+        th0 = float(np.interp(self.length - w, self.s, th))
+        return float((th[-1] - th0) / w)
+
+    def extended_point(
+        self, s: float, max_curvature: float, extension: str | None = None
+    ) -> FloatArray:
+        """Pose ``(x, y, theta)`` at arc length ``s`` [m], continuing past the end as the plan's
+        ``extension`` says: along the final heading (``straight``: the last segment's
+        direction) or along a circle of the path's :meth:`end_curvature` clipped to
+        ``max_curvature`` [1/m] (``arc``: tangent to the last pose's own heading).
+        ``extension`` overrides the plan's."""
+        if s <= self.length:
+            return self.point_at(s)
+        x, y, th = self.point_at(self.length)
+        e = s - self.length
+        k = 0.0
+        if (extension or self.plan.extension) == "arc":
+            th = float(self.poses[-1, 2])
+            k = max(-max_curvature, min(max_curvature, self.end_curvature()))
+        if abs(k * e) < 1e-9:
+            return np.array([x + e * math.cos(th), y + e * math.sin(th), th])
+        th1 = th + k * e
+        return np.array(
+            [x + (math.sin(th1) - math.sin(th)) / k, y - (math.cos(th1) - math.cos(th)) / k, th1]
+        )
+
     def curvature_ahead(self, s0: float, distance: float) -> float:
         """Largest absolute curvature [1/m] of the polyline between ``s0`` and
         ``s0 + distance`` [m], from heading change over arc length between vertices."""

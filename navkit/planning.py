@@ -52,6 +52,10 @@ class PlanStatus(enum.Enum):
     """The planner returned something malformed or non-finite; it was discarded."""
 
 
+PATH_EXTENSIONS: tuple[str, ...] = ("straight", "arc")
+"""How a :class:`PathPlan` may continue beyond its last pose (see ``PathPlan.extension``)."""
+
+
 @dataclass
 class PathPlan:
     """A path in the world frame for a follower.
@@ -59,12 +63,17 @@ class PathPlan:
     ``poses`` is ``(N, 3)`` [m, m, rad], N >= 2. ``times`` [s from now], if given, makes it a
     timed trajectory (the MPC follower can track it in time). ``speed`` [m/s], if given, is
     the speed the follower should drive it at (PathRL's fixed linear velocity); ``None`` lets
-    the follower choose up to the robot's maximum.
+    the follower choose up to the robot's maximum. ``extension`` says how the path continues
+    beyond its last pose, for a follower whose look-ahead reaches past the end of an
+    intermediate path: ``"straight"`` along the final heading (the default), or ``"arc"``
+    along a circle of the path's end curvature (so a sequence of short paths of the same
+    curvature is followed at constant steering; PathRL checkpoints trained with it).
     """
 
     poses: FloatArray
     times: FloatArray | None = None
     speed: float | None = None
+    extension: Literal["straight", "arc"] = "straight"
 
 
 @dataclass
@@ -230,6 +239,10 @@ def validate_result(result: Any, kind: str) -> PlanResult:
                 return invalid("path times must be finite, non-decreasing, one per pose")
         if plan.speed is not None and not (math.isfinite(plan.speed) and plan.speed >= 0):
             return invalid(f"path speed must be finite and >= 0, got {plan.speed}")
+        if plan.extension not in PATH_EXTENSIONS:
+            return invalid(
+                f"path extension {plan.extension!r} unknown; known: {list(PATH_EXTENSIONS)}"
+            )
         plan.poses = p
         return result
     return invalid(f"plan has unknown type {type(plan).__name__}")

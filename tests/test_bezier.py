@@ -129,3 +129,52 @@ def test_second_difference_map_offsets_and_turn() -> None:
     assert heading > math.radians(60) > math.atan2(box[3, 1] - box[2, 1], d)
     with pytest.raises(ConfigError, match="action_map"):
         bezier.control_points(a, action_map="spline")
+
+
+def test_steering_relative_map_is_feasible_for_every_steering() -> None:
+    bound = bezier.second_difference_bound()
+    rng = np.random.default_rng(5)
+    k_robot = RobotConfig().max_curvature
+    worst = 0.0
+    for _ in range(2000):
+        a, k_now = rng.uniform(-1, 1, 3), float(rng.uniform(-k_robot, k_robot))
+        worst = max(worst, bezier.max_curvature(a, action_map="steering_relative", kappa_now=k_now))
+    for v in itertools.product((-1.0, 1.0), repeat=3):
+        for k_now in (-k_robot, 0.0, k_robot):
+            k = bezier.max_curvature(np.array(v), action_map="steering_relative", kappa_now=k_now)
+            worst = max(worst, k)
+    assert worst <= bound + 1e-9
+    # the map is used at its bound: full steering plus a full jump reaches it
+    tight = bezier.control_points(
+        np.array([0.0, 1.0, 0.0]), action_map="steering_relative", kappa_now=k_robot
+    )
+    assert bezier.curvature(tight, np.array([0.0]))[0] == pytest.approx(bound, rel=1e-9)
+
+
+@pytest.mark.parametrize("h1_action", [0.0, 0.8, -1.0])
+@pytest.mark.parametrize("k_now", [0.0, 1.3, -3.0])
+def test_steering_relative_map_starts_at_the_current_curvature(
+    h1_action: float, k_now: float
+) -> None:
+    """a2 = 0: the path's signed start curvature is the robot's, exactly (analytic k(0));
+    a2 = +-1 moves it by k_jump; a3 = 0 gives equal second differences (y'' constant)."""
+
+    def signed_k0(ctrl: np.ndarray) -> float:
+        _, db, ddb = bezier.evaluate(ctrl, np.array([0.0]))
+        return float((db[0, 0] * ddb[0, 1] - db[0, 1] * ddb[0, 0]) / np.hypot(*db[0]) ** 3)
+
+    rel = {"action_map": "steering_relative", "kappa_now": k_now}
+    c0 = bezier.control_points(np.array([h1_action, 0.0, 0.4]), **rel)  # type: ignore[arg-type]
+    assert signed_k0(c0) == pytest.approx(k_now, abs=1e-9)
+    assert c0[1, 1] == pytest.approx(h1_action * bezier.H1_REL)
+    up = bezier.control_points(np.array([h1_action, 1.0, 0.0]), **rel)  # type: ignore[arg-type]
+    assert signed_k0(up) == pytest.approx(k_now + bezier.K_JUMP, abs=1e-9)
+    h = np.concatenate(([0.0], up[1:, 1]))
+    s1, s2 = h[2] - 2 * h[1] + h[0], h[3] - 2 * h[2] + h[1]
+    assert s1 == pytest.approx(s2, abs=1e-12)
+    # odd in (action, steering) jointly: the mirror augmentation's assumption
+    a = np.array([0.3, -0.6, 0.9])
+    m = bezier.control_points(-a, action_map="steering_relative", kappa_now=-k_now)
+    assert np.allclose(m[:, 1], -bezier.control_points(a, **rel)[:, 1])  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="kappa_now"):
+        bezier.control_points(a, action_map="steering_relative", kappa_now=math.nan)

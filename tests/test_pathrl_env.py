@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage, paper_curriculum
-from navkit.learned.pathrl_env import ENV_ID, PathRLEnv, register
+from navkit.learned.pathrl_env import ENV_ID, PathRLEnv, PathRLEnvConfig, register
 
 from navkit.config import ConfigError
 from navkit.scenarios import RobotSpec, Scenario
@@ -333,8 +333,11 @@ def test_planner_mismatched_checkpoint(tmp_path: Path) -> None:
         observation_space = gym.spaces.Box(-1, 1, (5,), np.float32)
         action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
 
+    from navkit.learned.pathrl_planner import write_metadata
+
     p = tmp_path / "bad.zip"
     SAC("MlpPolicy", Small(), buffer_size=10, device="cpu").save(p)
+    write_metadata(p, PathRLEnvConfig())
     with pytest.raises(CheckpointMismatchError, match=r"observation \[5\].*action \[2\]"):
         PathRLPlanner(checkpoint=str(p))
     with pytest.raises(ConfigError, match="does not exist"):
@@ -360,7 +363,11 @@ def test_planner_safety_replan(untrained_checkpoint: Path) -> None:
     assert math.isfinite(p.clearance(obs))
 
 
-def test_mirror_augmentation_matches_mirrored_scene() -> None:
+REL = {"action_map": "steering_relative", "observe_steering": True, "path_extension": "arc"}
+
+
+@pytest.mark.parametrize("cfg", [{}, REL], ids=["default", "steering_relative"])
+def test_mirror_augmentation_matches_mirrored_scene(cfg: dict) -> None:
     import torch
     from navkit.learned.sac import mirror_batch
 
@@ -370,17 +377,24 @@ def test_mirror_augmentation_matches_mirrored_scene() -> None:
     sc_m = Scenario(
         robots=(RobotSpec((1.0, 5.0, 0.0), (6.0, 3.5, -0.4)),), circles=((3.0, 4.4, 0.3),)
     )
-    env, env_m = PathRLEnv(), PathRLEnv()
+    env, env_m = PathRLEnv(cfg), PathRLEnv(cfg)
+    gd = env.config.goal_dim
     o0, _ = env.reset(options={"scenario": sc})
     m0, _ = env_m.reset(options={"scenario": sc_m})
     o1, r, *_ = env.step(a)
     m1, r_m, *_ = env_m.step(-a)
+    o1, r, *_ = env.step(a)  # a second option: starts from a turned steering
+    m1, r_m, *_ = env_m.step(-a)
     assert r == pytest.approx(r_m, abs=1e-6)
+    if gd == 4:  # the steering entry is seen and mirrored
+        assert abs(o1["goal"][-1]) > 0.05 and o1["goal"][-1] == pytest.approx(
+            -m1["goal"][-1], abs=1e-5
+        )
 
     def t(o: dict) -> dict:
         return {k: torch.as_tensor(v[None]).float() for k, v in o.items()}
 
-    f0, f1, fa = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 1)
+    f0, f1, fa = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 1, goal_dim=gd)
     assert np.allclose(f0["goal"][0].numpy(), m0["goal"], atol=1e-5)
     assert np.allclose(f1["goal"][0].numpy(), m1["goal"], atol=1e-4)
     assert np.allclose(fa[0].numpy(), -a)
@@ -390,8 +404,42 @@ def test_mirror_augmentation_matches_mirrored_scene() -> None:
     shifted = np.roll(flipped, -1, axis=-1) | flipped | np.roll(flipped, 1, axis=-1)
     assert (mirror <= shifted).mean() > 0.99 and mirror.sum() > 0
     # Rows past n_mirror are untouched.
-    g0, _, ga = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 0)
+    g0, _, ga = mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 0, goal_dim=gd)
     assert torch.equal(g0["goal"], t(o0)["goal"]) and np.allclose(ga[0].numpy(), a)
+    with pytest.raises(ValueError, match="goal_dim"):
+        mirror_batch(t(o0), t(o1), torch.as_tensor(a[None]), 1, goal_dim=5)
+
+
+def _steering_trace(cfg: dict, actions: list[list[float]]) -> tuple[list[float], list[int]]:
+    """Applied front-wheel angle [rad] at every control step of a sequence of options in an
+    empty scene, and the indices where a new path began."""
+    env = PathRLEnv({"families": ["empty"], **cfg})
+    env.reset(options={"scenario": _scene(goal_x=9.5)})
+    trace: list[float] = []
+    starts: list[int] = []
+    for a in actions:
+        starts.append(len(trace))
+        _, _, term, trunc, info = env.step(np.array(a, np.float32))
+        trace.extend(info["steering"])
+        assert not (term or trunc)
+    return trace, starts
+
+
+def test_steering_relative_map_hands_over_without_a_steering_jump() -> None:
+    """Zero actions after a turn: each new path starts at the robot's curvature and is
+    continued along its end curvature, so the steering hardly moves at the hand-overs; the
+    second-difference map's straight path (its zero action) steers back at each one."""
+    rel, starts = _steering_trace(REL, [[0.0, 0.8, 0.0]] + [[0.0, 0.0, 0.0]] * 3)
+    jumps = [abs(rel[k] - rel[k - 1]) for k in starts[2:]]
+    assert abs(rel[-1]) > 0.05  # still turning: the zero action keeps the curvature
+    assert max(jumps) < 0.02, jumps
+    sd, starts = _steering_trace({"action_map": "second_difference"}, [[0.0, 0.2, 0.2]] * 4)
+    jumps_sd = [abs(sd[k] - sd[k - 1]) for k in starts[2:]]
+    assert min(jumps_sd) > 0.05, jumps_sd
+    with pytest.raises(ConfigError, match="observe_steering"):
+        PathRLEnv({"action_map": "steering_relative"})
+    env = PathRLEnv(REL)
+    assert env.observation_space["goal"].shape == (12,)  # type: ignore[index]
 
 
 def test_mirror_on_uint8_costmaps_in_place_equals_mirror_after_float_conversion() -> None:
@@ -506,6 +554,11 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
         "speed_0.2": {"speed": 0.2},
         "no_progress": {"progress_reward": 0.0},
         "sd_smooth": {"steer_change_penalty": 100.0},
+        "relative": {
+            "action_map": "steering_relative",
+            "observe_steering": True,
+            "path_extension": "arc",
+        },
     }
     for name, env_diff in expected.items():
         cfg = to_mapping(load_config(name))

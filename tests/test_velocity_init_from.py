@@ -85,11 +85,15 @@ def test_init_from_refuses_other_networks_algos_and_folders(
     ppo, ppo_cfg, env = _model("ppo")
     with pytest.raises(ConfigError, match="'psd' policy; ppo can start from ppo"):
         vt.init_from_checkpoint(ppo, ppo_cfg, psd_folder)
-    # a source trained with another speed limit maps the actions differently
+    # a source trained with another steering range maps the actions differently
+    narrow = {**rec, "env": {**rec["env"], "max_steer": 0.5}}
+    (psd_folder / "env_config.json").write_text(json.dumps(narrow))
+    with pytest.raises(ConfigError, match=r"env.max_steer = 0.5"):
+        vt.init_from_checkpoint(ppo, ppo_cfg, _with_algo(psd_folder, "ppo"))
+    # another speed limit is allowed (speed action and observation are fractions of it)
     slow = {**rec, "env": {**rec["env"], "max_speed": 0.2}}
     (psd_folder / "env_config.json").write_text(json.dumps(slow))
-    with pytest.raises(ConfigError, match=r"env.max_speed = 0.2"):
-        vt.init_from_checkpoint(ppo, ppo_cfg, _with_algo(psd_folder, "ppo"))
+    assert vt.check_init_source(ppo_cfg, _with_algo(psd_folder, "ppo"))["env"]["max_speed"] == 0.2
     env.close()
 
 

@@ -15,7 +15,8 @@ Reference. Path mode: from the robot's projection on the path (the host updates
 profile that respects the path's own speed (or the robot's maximum), a lateral-acceleration
 limit on curves ``v <= sqrt(a_lat / kappa)``, the stop at the goal ``v <= sqrt(2 b s_left)``
 and the acceleration limit from the current speed; beyond the end of an intermediate path
-the reference continues straight along its final heading. Timed mode (``timed=auto`` and
+the reference continues as the plan's ``extension`` says (straight along its final heading by
+default, or along its end curvature). Timed mode (``timed=auto`` and
 the plan has ``times``): the reference is the plan's pose at the time since the plan was
 handed over plus ``k dt`` (a timed trajectory, e.g. TEB's band).
 
@@ -376,6 +377,7 @@ class MpcFollower(Follower):
         sl, xs, ys, hs, caps, kaps = self._lists
         n = len(sl)
         length = path.length
+        k_end = path.end_curvature() if path.plan.extension == "arc" else 0.0
         s = path.progress
         v = state.v
         creep = min(cfg.creep_speed, robot.max_speed)
@@ -400,12 +402,11 @@ class MpcFollower(Follower):
                 py = ys[i] + t * (ys[i + 1] - ys[i])
                 ph = hs[i]
                 kap = kaps[i + 1] if s <= length else 0.0
-            else:  # beyond an intermediate path's end: continue straight
-                extra = s - length
-                ph = hs[n - 2]
-                px = xs[n - 1] + extra * math.cos(ph)
-                py = ys[n - 1] + extra * math.sin(ph)
+            else:  # beyond an intermediate path's end: continue as the plan's extension says
+                px, py, ph = path.extended_point(s, robot.max_curvature)
                 kap = 0.0
+                if path.plan.extension == "arc":
+                    kap = max(-robot.max_curvature, min(robot.max_curvature, k_end))
             ref[k] = (px, py, ph, v, math.atan(L * kap))
         return ref
 

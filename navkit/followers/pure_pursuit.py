@@ -72,14 +72,12 @@ class PurePursuit(Follower):
         )
         # Look-ahead point: a distance ld ahead of the projection, but no closer to the robot
         # than ld (standard circle intersection, approximated on the arc length).
-        target = path.point_at(path.progress + ld)
+        # Beyond the end of the path the target continues as the plan says (straight along
+        # the final heading, so the robot arrives aligned, or along the end curvature); a
+        # path that ends at the goal is always extended straight.
+        ext = "straight" if goal_is_path_end else None
+        target = path.extended_point(path.progress + ld, robot.max_curvature, ext)
         dx, dy = target[0] - state.x, target[1] - state.y
-        if path.progress + ld > path.length:
-            # Beyond the end: extend the final heading so the robot arrives aligned.
-            end = path.point_at(path.length)
-            extra = path.progress + ld - path.length
-            dx = end[0] + extra * math.cos(end[2]) - state.x
-            dy = end[1] + extra * math.sin(end[2]) - state.y
         c, s = math.cos(state.theta), math.sin(state.theta)
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         dist = math.hypot(lx, ly)
