@@ -1,14 +1,16 @@
 """Model card of a velocity baseline checkpoint (``ppo``, ``sac``, ``psd``).
 
 ``python -m navkit.learned.velocity_card ALGO RUN_DIR --eval EVAL.json [--notes NOTES.md]
-[--command "navkit train ..."] [--install]`` writes ``RUN_DIR/MODEL_CARD.md`` from what the
-run recorded itself (``env_config.json``: seed, env steps, gradient steps, wall time, final
-curriculum state; ``events.jsonl``: promotions and periodic held-out evaluations; the
-resolved ``config.yaml``) and from a held-out evaluation written by ``python -m
-navkit.learned.velocity_planners ALGO --checkpoint RUN_DIR --out EVAL.json``. ``--install``
-copies ``model.zip``, ``env_config.json`` and the card into ``learned/checkpoints/ALGO/``,
-where the planner of that id loads it by default. Nothing is typed in by hand except the
-free-text ``--notes`` (what the numbers mean, what went wrong).
+[--command "navkit train ..."] [--install [--name NAME]]`` writes ``RUN_DIR/MODEL_CARD.md``
+from what the run recorded itself (``env_config.json``: seed, env steps, gradient steps, wall
+time, final curriculum state; ``events.jsonl``: promotions and periodic held-out
+evaluations; the resolved ``config.yaml``) and from a held-out evaluation written by
+``python -m navkit.learned.velocity_planners ALGO --checkpoint RUN_DIR --out EVAL.json``.
+``--install`` copies ``model.zip``, ``env_config.json`` and the card into
+``learned/checkpoints/ALGO/``, where the planner of that id loads it by default (with
+``--name NAME``: into ``learned/checkpoints/ALGO_NAME/``, the planner option
+``checkpoint=NAME``). Nothing is typed in by hand except the free-text ``--notes`` (what the
+numbers mean, what went wrong).
 """
 
 from __future__ import annotations
@@ -163,7 +165,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--notes", type=Path, default=None)
     p.add_argument("--command", default="")
     p.add_argument("--install", action="store_true", help="copy into learned/checkpoints/")
+    p.add_argument(
+        "--name",
+        default="",
+        help="install as the named checkpoint learned/checkpoints/ALGO_NAME/ "
+        "(planner option checkpoint=NAME, e.g. speed02); default: the shipped ALGO/",
+    )
     a = p.parse_args(argv)
+    if a.name and not a.name.replace("_", "").isalnum():
+        p.error(f"--name {a.name!r}: letters, digits and '_' only")
     for need in (a.run / "model.zip", a.run / "env_config.json", a.eval):
         if not need.exists():
             p.error(f"missing {need}")
@@ -175,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
     (a.run / "MODEL_CARD.md").write_text(card)
     print(f"wrote {a.run / 'MODEL_CARD.md'}")
     if a.install:
-        dst = CHECKPOINT_ROOT / a.algo
+        dst = CHECKPOINT_ROOT / (f"{a.algo}_{a.name}" if a.name else a.algo)
         dst.mkdir(parents=True, exist_ok=True)
         for name in ("model.zip", "env_config.json", "MODEL_CARD.md"):
             shutil.copyfile(a.run / name, dst / name)

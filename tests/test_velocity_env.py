@@ -345,8 +345,18 @@ def test_shipped_training_configs_load_and_are_consistent() -> None:
         from navkit.learned.velocity_train import VelocityTrainConfig
 
         VelocityTrainConfig(algo="psd")
-    with pytest.raises(ConfigError, match="no file"):
+    with pytest.raises(ConfigError, match=r"velocity_ppo_nonexistent\.yaml nor nonexistent\.yaml"):
         load_config("nonexistent", "ppo")
+    # the 0.2 m/s models started from the shipped baselines: same network, another speed
+    from pathlib import Path
+
+    from navkit.learned.velocity_train import check_init_source
+
+    shipped = Path(__file__).resolve().parents[1] / "learned" / "checkpoints"
+    for algo, name in (("ppo", "speed02_from_ppo"), ("psd", "speed02_from_psd")):
+        cfg = load_config(name, algo)
+        assert cfg.env.max_speed == 0.2
+        assert check_init_source(cfg, shipped / algo)["env"]["max_speed"] == 0.6
 
 
 def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None:
@@ -373,6 +383,22 @@ def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None
     assert "dyn4x4: paper 0.911, ours 0.615" in card
     with pytest.raises(SystemExit):  # a ppo card for a psd model is refused
         card_main(["ppo", folder, "--eval", str(tmp_path / "eval.json")])
+    # --install --name puts a named checkpoint beside the shipped one (checkpoint=NAME)
+    import navkit.learned.velocity_card as vc
+
+    root = tmp_path / "shipped"
+    old_root = vc.CHECKPOINT_ROOT
+    vc.CHECKPOINT_ROOT = root
+    try:
+        args = ["psd", folder, "--eval", str(tmp_path / "eval.json"), "--install"]
+        assert card_main([*args, "--name", "speed02"]) == 0
+        assert (root / "psd_speed02" / "model.zip").exists()
+        assert (root / "psd_speed02" / "MODEL_CARD.md").read_text() == card
+        assert not (root / "psd").exists()
+        with pytest.raises(SystemExit):
+            card_main([*args, "--name", "../elsewhere"])
+    finally:
+        vc.CHECKPOINT_ROOT = old_root
 
 
 def test_update_threads_apply_only_inside_the_update_and_the_model_still_saves(
