@@ -70,7 +70,12 @@ def render_card(
     steps = int(rec.get("env_steps", 0))
     grads = int(rec.get("gradient_steps", 0))
     lines = [
-        f"# {TITLES.get(algo, algo)} (navkit planner `{algo}`)",
+        f"# {TITLES.get(algo, algo)} (navkit planner `{algo}`)"
+        + (
+            ""
+            if float(rec.get("env", {}).get("max_speed", 0.6)) == 0.6
+            else f", trained at {float(rec['env']['max_speed']):g} m/s"
+        ),
         "",
         "Outputs (v, front-wheel angle) every 0.1 s on `navkit/Velocity-v0` "
         "(learned/velocity_env.py), with the lean PathRL extractor. Files: `model.zip` "
@@ -146,7 +151,9 @@ def render_card(
         )
     paper = PAPER_SUCC.get(algo, {})
     if paper:
-        lines += ["", "Paper (Table I) vs this model, SUCC:"]
+        v_max = float(rec.get("env", {}).get("max_speed", 0.6))
+        at = "" if v_max == 0.6 else f" (the paper's at 0.6 m/s, this model's at {v_max:g} m/s)"
+        lines += ["", f"Paper (Table I) vs this model, SUCC{at}:"]
         for fam, p in paper.items():
             ours = evaluation.get(fam, {}).get("SUCC")
             lines.append(f"- {fam}: paper {p:.3f}, ours {_fmt(ours)}")
