@@ -559,6 +559,12 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
             "observe_steering": True,
             "path_extension": "arc",
         },
+        "relative_k025": {
+            "action_map": "steering_relative",
+            "observe_steering": True,
+            "path_extension": "arc",
+            "k_jump": 0.25,
+        },
     }
     for name, env_diff in expected.items():
         cfg = to_mapping(load_config(name))
