@@ -154,6 +154,10 @@ class PathRLPlanner(Planner):
             )
         shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
         model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
+        # The replay buffer SB3 allocates on load (lazily: 2.4 GB of untouched pages for a
+        # 60k-transition buffer) would be copied, page by page, with every per-robot deepcopy
+        # of the planner (run_episode): 8 robots ran a machine out of memory. Acting needs none.
+        model.replay_buffer = None
         self.model = model
         self.actor = model.policy.actor
         self.actor.set_training_mode(False)

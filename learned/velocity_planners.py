@@ -144,6 +144,11 @@ def load_policy(
         raise CheckpointMismatchError(
             f"{algo}: cannot load {model_file} as {cls.__name__}: {e}"
         ) from None
+    # Drop the replay/rollout buffer SB3 allocates on load (untouched pages until a per-robot
+    # deepcopy of the planner copies them: GBs in an 8-robot scene). Acting needs none.
+    for buf in ("replay_buffer", "rollout_buffer"):
+        if hasattr(model, buf):
+            setattr(model, buf, None)
     want = observation_space(env_cfg, sensor)
     got = model.observation_space
     shapes_got = {k: tuple(s.shape) for k, s in getattr(got, "spaces", {}).items()}

@@ -344,6 +344,30 @@ def test_planner_mismatched_checkpoint(tmp_path: Path) -> None:
         PathRLPlanner(checkpoint=str(tmp_path / "missing.zip"))
 
 
+def test_planner_copies_do_not_carry_the_replay_buffer(tmp_path: Path) -> None:
+    """run_episode deep-copies the planner once per robot; the replay buffer SB3 allocates on
+    load must not travel with it (8 copies of a 60k buffer ran the machine out of memory)."""
+    import copy
+    import tracemalloc
+
+    from navkit.learned.networks import policy_kwargs
+    from navkit.learned.pathrl_planner import PathRLPlanner, write_metadata
+    from navkit.learned.sac import SharedEncoderSAC
+
+    kw = policy_kwargs(share_features_extractor=True, channels=(8, 16, 32))
+    model = SharedEncoderSAC("MultiInputPolicy", PathRLEnv(), buffer_size=2000, policy_kwargs=kw)
+    p = tmp_path / "big_buffer.zip"
+    model.save(p)
+    write_metadata(p, PathRLEnvConfig())
+    planner = PathRLPlanner(checkpoint=str(p))
+    assert planner.model.replay_buffer is None
+    tracemalloc.start()
+    copy.deepcopy(planner)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 30e6  # the 2,000-transition buffer alone is 85 MB
+
+
 def test_planner_safety_replan(untrained_checkpoint: Path) -> None:
     from navkit.learned.pathrl_planner import PathRLPlanner
 

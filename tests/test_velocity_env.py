@@ -278,6 +278,7 @@ def test_planner_reproduces_env_rollout(tmp_path: object) -> None:
     folder = _random_checkpoint(tmp_path, "ppo", cfg)
     planner = PPOPlanner(checkpoint=folder)
     assert planner.kind == "command" and planner.needs_costmap
+    assert planner.policy.model.rollout_buffer is None  # not copied with every robot's planner
     sc = make_scenario("static16", 4)
     ep = run_episode(sc, planner, seed=sc.seed, max_steps=40, record_scene=False)[0]
     env = VelocityEnv(cfg)
