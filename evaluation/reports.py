@@ -97,10 +97,14 @@ ABLATION_REWARD: dict[str, str] = {
 ABLATION_ACTION_MAP: dict[str, str] = {
     "PathRL, box map (session 2)": "pathrl:checkpoint=box",
     "PathRL, second-difference map": "pathrl:checkpoint=sd_final",
-    "PathRL, second-difference map, 74k snapshot (default)": "pathrl",
+    "PathRL, second-difference map, 74k snapshot": "pathrl:checkpoint=sd74k",
+    "PathRL, steering-relative map + arc extension (default)": "pathrl",
 }
 """The first two rows are the final checkpoints of two runs that differ only in the map; the
-third is the shipped default, a snapshot of the second run chosen on validation seeds."""
+third is a snapshot of the second run chosen on validation seeds (the session-4 default); the
+fourth, the shipped default, is the final model of a run that differs from the second only
+in the map (steering-relative), the steering observation and the arc extension of its paths
+(110k env steps instead of 214k)."""
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",
@@ -302,8 +306,10 @@ def default_tables() -> tuple[TableSpec, ...]:
             note="The box map (h = a h_max, the paper's semi-discrete action with the "
             "largest box whose paths all stay within the robot's curvature limit) turns at "
             "most 39 degrees per path; the second-difference map (navkit.learned.bezier) keeps "
-            "the same bound and turns up to 67. Both models: same reward, curriculum and SAC "
-            "settings, seed 0, trained here (see their model cards).",
+            "the same bound and turns up to 67; the steering-relative map keeps that bound and "
+            "starts every path at the robot's current curvature (within 0.75 1/m), and its "
+            "paths are continued past their end along their end curvature. All models: same "
+            "reward, curriculum and SAC settings, seed 0, trained here (see their model cards).",
         ),
     )
 
