@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import time
 from typing import Any
 
@@ -23,16 +24,26 @@ import numpy as np
 import torch
 
 
+def shipped_env_config() -> Any:
+    """The environment config the shipped default checkpoint was trained with (its sidecar)."""
+    from navkit.learned.pathrl_env import PathRLEnvConfig
+    from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, metadata_path
+
+    from navkit.config import from_mapping
+
+    env = json.loads(metadata_path(DEFAULT_CHECKPOINT).read_text())["env"]
+    return from_mapping(PathRLEnvConfig, env, "shipped env")
+
+
 class _RandomEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
-    """Same spaces as navkit/PathRL-v0, random observations (for timing the learner only)."""
+    """The shipped checkpoint's spaces (navkit/PathRL-v0 with the shipped env config: a goal
+    vector of 12 with the steering observation), random observations (times the learner)."""
 
     def __init__(self) -> None:
-        self.observation_space = gym.spaces.Dict(  # type: ignore[assignment]
-            {
-                "costmap": gym.spaces.Box(0, 255, (3, 84, 84), np.uint8),
-                "goal": gym.spaces.Box(-np.inf, np.inf, (9,), np.float32),
-            }
-        )
+        from navkit.learned.pathrl_env import observation_space
+
+        cfg = shipped_env_config()
+        self.observation_space = observation_space(None, cfg)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (3,), np.float32)
 
     def _obs(self) -> dict[str, np.ndarray]:
@@ -124,11 +135,15 @@ def bench_grad(variant: str, batch: int, steps: int) -> None:
 
 
 def bench_env(n: int) -> None:
+    import dataclasses
+
     from navkit.learned.networks import policy_kwargs
     from navkit.learned.pathrl_env import PathRLEnv
     from stable_baselines3 import SAC
 
-    env = PathRLEnv()
+    # the shipped action map, frames and extension, on static16 as in earlier measurements
+    cfg = dataclasses.replace(shipped_env_config(), families=("static16",), weights=())
+    env = PathRLEnv(cfg)
     obs, _ = env.reset(seed=0)
     rng = np.random.default_rng(0)
     ts, ctl = [], 0
