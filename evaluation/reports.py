@@ -84,13 +84,15 @@ LEARNED = ("PPO", "SAC", "PSD", "PathRL")
 SPEED_MODELS: dict[str, str] = {m: f"{METHODS[m]}:checkpoint=speed02" for m in LEARNED}
 SPEEDS = (0.2, 0.4, 0.6, 0.8)
 
-#: Ablation variants of PathRL.
+#: Ablation variants of PathRL. The ablation models were trained with the session-4 default's
+#: config (second-difference map) and one change, for its 74,070 env steps, so the reference
+#: row is that model (``sd74k``), not the current default (another action map).
 ABLATION_FRAMES: dict[str, str] = {
-    "path-based frames": "pathrl",
+    "path-based frames": "pathrl:checkpoint=sd74k",
     "sensor-based frames": "pathrl:checkpoint=sensor_frames",
 }
 ABLATION_REWARD: dict[str, str] = {
-    "PathRL": "pathrl",
+    "PathRL": "pathrl:checkpoint=sd74k",
     "PathRL w/o r_straight": "pathrl:checkpoint=no_straight",
 }
 #: Our own ablation (not in the paper): how the action maps to the control points.

@@ -4,6 +4,10 @@
 # static4. A lower update-to-data ratio trades sample efficiency for the env steps this
 # machine can afford (the velocity env runs about 1,000 steps/s on 8 envs). Resumable across
 # sessions (checkpoint every 50k env steps, replay buffer included).
+# Session 6: gamma 0.99 as PPO (the stall termination, not a long horizon, is what keeps the
+# policy from freezing: standing still now ends in a stall at the collision's cost), so the two
+# velocity baselines differ only in the algorithm; checkpoints every 150k env steps (each one
+# writes the 2.5 GB replay buffer).
 #   navkit train sac --config utd8 --seed 0 --out runs/sac/utd8_s0
 algo: sac
 total_steps: 3000000
@@ -26,11 +30,11 @@ sac:
   train_freq: 1             # per env: with 8 envs, 8 env steps per gradient step
   gradient_steps: 1
   learning_rate: 0.0003
-  gamma: 0.999              # 0.99 makes standing still cheaper than a collision (docs/NOTES.md)
+  gamma: 0.99
   tau: 0.005
   ent_coef: auto
 eval_every: 100000
 eval_episodes: 20
 eval_families: [static4, static16]
-checkpoint_every: 50000
-max_wall_s: 10100         # PathRL's full-curriculum training time (sd_final) and a little
+checkpoint_every: 150000
+max_wall_s: 6600          # more than the PathRL default's 3,446 s; what this session leaves
