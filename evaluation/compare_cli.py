@@ -140,7 +140,7 @@ def prepare(args: argparse.Namespace) -> ComparePlan:
     :class:`NavkitError` subclasses naming the known ones)."""
     from navkit.evaluation.manifest import resolve_variant
 
-    from navkit.registry import make_follower, make_planner
+    from navkit.registry import follower_spec_for, make_follower, make_planner
 
     if args.episodes < 1:
         raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
@@ -155,17 +155,18 @@ def prepare(args: argparse.Namespace) -> ComparePlan:
     for fam in scenarios:
         first = next(e for e in manifest if e.scenario == fam)
         resolve_variant(fam, first.seed)
-    follower_obj = make_follower(args.follower)
+    if args.follower is not None:
+        make_follower(args.follower)  # an unknown follower or option fails before any planner
     specs = [canonical_spec(s) for s in split_planner_list(args.planners)]
     if len(set(specs)) != len(specs):
         raise ConfigError(f"--planners: a planner is listed twice: {specs}")
     runs = []
     for spec in specs:
         planner = make_planner(spec)
-        follower = "none" if planner.kind == "command" else args.follower
+        follower = follower_spec_for(planner, args.follower)
         prov = collect_provenance(
             planner,
-            None if follower == "none" else follower_obj,
+            None if follower == "none" else make_follower(follower),
             extra_config={"stop_on_collision": True},
         )
         planner.close()
@@ -304,8 +305,9 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--episodes", type=int, default=100, help="episodes per scenario (100)")
     p.add_argument(
         "--follower",
-        default="pure_pursuit",
-        help="follower of the path planners (default pure_pursuit)",
+        default=None,
+        help="follower of the path planners (default: each planner's own, "
+        "pure_pursuit unless it names one)",
     )
     p.add_argument(
         "--workers",

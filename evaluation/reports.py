@@ -235,7 +235,8 @@ class ReportConfig:
     long_episodes: int | None = None
     """Per long-route family (default: episodes // 10, at least 20)."""
     seed: int = 0
-    follower: str = "pure_pursuit"
+    follower: str | None = None
+    """Follower of every path planner; None = each planner's own (``preferred_follower``)."""
     tables: tuple[TableSpec, ...] = ()
     speed_models: dict[str, str] = field(default_factory=lambda: dict(SPEED_MODELS))
     speed_scenarios: tuple[str, ...] = ("static16", "agents8")
@@ -329,25 +330,29 @@ class Availability:
 
 
 def check_availability(
-    specs: Sequence[str], scenarios: Sequence[str], follower: str
+    specs: Sequence[str], scenarios: Sequence[str], follower: str | None
 ) -> Availability:
-    """Try to make every planner and scenario; record what fails and why (one line)."""
-    from navkit.registry import make_follower, make_planner
+    """Try to make every planner and scenario; record what fails and why (one line).
+    ``follower`` None gives each path planner its own (``preferred_follower``)."""
+    from navkit.registry import follower_spec_for, make_follower, make_planner
 
     av = Availability()
-    fol = make_follower(follower)
+    if follower is not None:
+        make_follower(follower)  # an unknown follower is an error, not a missing planner
     for spec in dict.fromkeys(specs):
         try:
             p = make_planner(spec)
         except Exception as e:  # any failure to build = not available, with the reason
             av.missing[spec] = f"{type(e).__name__}: {str(e).strip().splitlines()[0]}"
             continue
-        f = "none" if p.kind == "command" else follower
+        f = follower_spec_for(p, follower)
         av.runs[spec] = PlannerRun(
             spec,
             f,
             collect_provenance(
-                p, None if f == "none" else fol, extra_config={"stop_on_collision": True}
+                p,
+                None if f == "none" else make_follower(f),
+                extra_config={"stop_on_collision": True},
             ),
         )
         p.close()

@@ -52,10 +52,10 @@ import gymnasium as gym
 import numpy as np
 from navkit.learned import bezier
 
-from navkit.config import ConfigError, from_mapping, require
-from navkit.followers.pure_pursuit import PurePursuit
+from navkit.config import ConfigError, NavkitError, from_mapping, require
 from navkit.paths import TrackedPath
 from navkit.planning import PATH_EXTENSIONS, PathPlan
+from navkit.registry import make_follower
 from navkit.robot import RobotConfig
 from navkit.scenarios import FAMILIES, Scenario, make_scenario
 from navkit.sensing import SensorConfig, relative_goal
@@ -99,6 +99,9 @@ class PathRLEnvConfig:
     pursuit's 0.45 m look-ahead at 0.6 m/s reaches past every 0.4 m path, so ``straight``
     makes each path end in a straightening of the wheels and the next path steer again;
     ``arc`` continues along the path's end curvature."""
+    follower: str = "pure_pursuit"
+    """Follower spec (``"id[:key=value,...]"``, see ``navkit list``) that drives each path,
+    here and, through the planner's ``preferred_follower``, in evaluation."""
     safety_distance: float = 0.1
     """Interrupt the option when the footprint clearance falls below this [m]."""
     r_goal: float = 500.0
@@ -152,6 +155,12 @@ class PathRLEnvConfig:
             f"unknown {self.path_extension!r}; known: {list(PATH_EXTENSIONS)}",
         )
         require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
+        from navkit.registry import make_follower
+
+        try:
+            make_follower(self.follower)
+        except NavkitError as e:
+            require(False, "follower", str(e))
         require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
         require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
@@ -237,8 +246,8 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.scenario: Scenario | None = None
         self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
         self._peer_paths: list[TrackedPath | None] = []
-        self.follower = PurePursuit()
-        self._peer_follower = PurePursuit()
+        self.follower = make_follower(config.follower)
+        self._peer_follower = make_follower(config.follower)
         self.last_plan: PathPlan | None = None
 
     @staticmethod

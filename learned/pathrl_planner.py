@@ -141,8 +141,11 @@ class PathRLPlanner(Planner):
                 "`navkit train pathrl` writes it, navkit.learned.pathrl_planner.write_metadata "
                 "makes one"
             )
-        env_data = json.loads(meta_p.read_text()).get("env", {})
-        self.env_config = from_mapping(PathRLEnvConfig, env_data, "checkpoint env")
+        meta = json.loads(meta_p.read_text())
+        self.env_config = from_mapping(PathRLEnvConfig, meta.get("env", {}), "checkpoint env")
+        # The follower its paths are driven by: the training one, unless the sidecar names a
+        # deployment follower chosen after training (with the reason recorded beside it).
+        self.preferred_follower = str(meta.get("follower") or self.env_config.follower)
         want_obs = _shapes(observation_space(SensorConfig(), self.env_config))
         want_act = _shapes(action_space())
         got_obs, got_act = _shapes(data["observation_space"]), _shapes(data["action_space"])

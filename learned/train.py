@@ -385,10 +385,26 @@ class _Monitor:
             self.bar.close()
 
 
-def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path) -> None:
-    """Copy ``src_run``'s checkpoint into ``ckpt`` for a fine-tuning run (see :func:`train`)."""
-    import shutil
+def _init_source(src_run: Path) -> tuple[Path, Path | None, dict[str, Any], dict[str, Any]]:
+    """``(model, replay buffer or None, env mapping, state)`` of a fine-tuning source: a run
+    folder (its checkpoint, complete) or a model ``.zip`` with its sidecar JSON (a shipped
+    checkpoint or a snapshot: weights, critic and optimiser state, no replay buffer; the run
+    starts a fresh curriculum with the policy's actions from the first step)."""
+    from navkit.learned.pathrl_planner import metadata_path, resolve_checkpoint
 
+    if src_run.suffix == ".zip" or (not src_run.exists() and "/" not in str(src_run)):
+        model = resolve_checkpoint(str(src_run))
+        meta_p = metadata_path(model)
+        if not (model.exists() and meta_p.exists()):
+            raise ConfigError(
+                f"init_from: {src_run} names no model with its metadata ({model} and {meta_p.name})"
+            )
+        from stable_baselines3.common.save_util import load_from_zip_file
+
+        data, _, _ = load_from_zip_file(model, device="cpu", load_data=True)
+        steps = int((data or {}).get("num_timesteps", 0))
+        state = {"num_timesteps": steps, "last_eval_steps": steps, "wall_time": 0.0}
+        return model, None, dict(json.loads(meta_p.read_text()).get("env", {})), state
     src = src_run / "checkpoint"
     if not ((src / "state.json").exists() and (src / "model.zip").exists()):
         raise ConfigError(
@@ -400,7 +416,18 @@ def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path
         if (src_run / "config.yaml").exists()
         else {}
     )
-    src_env = from_mapping(PathRLEnvConfig, dict(src_cfg.get("env", {})), "init_from env")
+    rb = src / "replay_buffer.pkl"
+    state = json.loads((src / "state.json").read_text())
+    return src / "model.zip", rb if rb.exists() else None, dict(src_cfg.get("env", {})), state
+
+
+def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path) -> None:
+    """Copy ``src_run``'s checkpoint (or model) into ``ckpt`` for a fine-tuning run (see
+    :func:`train`)."""
+    import shutil
+
+    model, replay, env_map, state = _init_source(src_run)
+    src_env = from_mapping(PathRLEnvConfig, env_map, "init_from env")
     for key in (
         "action_map",
         "h_max",
@@ -418,15 +445,15 @@ def _copy_init_checkpoint(src_run: Path, cfg: TrainConfig, ckpt: Path, out: Path
                 f"{b!r}; a fine-tuning run must keep the policy's action and observation"
             )
     ckpt.mkdir(parents=True, exist_ok=True)
-    for name in ("model.zip", "replay_buffer.pkl"):
-        if (src / name).exists():
-            shutil.copyfile(src / name, ckpt / name)
-    state = json.loads((src / "state.json").read_text())
+    shutil.copyfile(model, ckpt / "model.zip")
+    if replay is not None:
+        shutil.copyfile(replay, ckpt / "replay_buffer.pkl")
     state.pop("best_eval", None)  # this run keeps its own best model
     write_metadata(ckpt / "model.zip", cfg.env)
     (ckpt / "state.json").write_text(json.dumps(state, indent=1))
     record = {
         "source": str(src_run),
+        "replay_buffer": replay is not None,
         "num_timesteps": state.get("num_timesteps"),
         "wall_time": state.get("wall_time"),
         "stage_index": state.get("tracker", {}).get("stage_index"),
@@ -471,7 +498,8 @@ def train(
         resuming = True
     if resuming:
         state = json.loads((ckpt / "state.json").read_text())
-        tracker.load_state_dict(state["tracker"])
+        if "tracker" in state:  # absent when a model-only fine-tune starts its curriculum
+            tracker.load_state_dict(state["tracker"])
     stage = tracker.stage
     env_cfg = replace(cfg.env, families=stage.families, weights=stage.weights)
     n = cfg.run.n_envs
@@ -487,6 +515,10 @@ def train(
         model = cls.load(ckpt / "model.zip", env=scaled, device="cpu")
         if (ckpt / "replay_buffer.pkl").exists():
             model.load_replay_buffer(ckpt / "replay_buffer.pkl")
+        elif model.replay_buffer is not None and model.replay_buffer.size() == 0:
+            # A model-only fine-tune: fill learning_starts transitions before updating (SB3
+            # acts at random until then, as at the start of any run).
+            model.learning_starts = int(model.num_timesteps) + s.learning_starts
         print(
             f"resumed from {ckpt} at {model.num_timesteps} env steps, stage {stage.name}",
             flush=True,

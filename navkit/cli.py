@@ -41,14 +41,15 @@ def _cmd_list(args: argparse.Namespace) -> int:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from navkit.metrics import episode_metrics
-    from navkit.registry import make_follower, make_planner
+    from navkit.registry import follower_spec_for, make_follower, make_planner
     from navkit.scenarios import resolve_scenario
     from navkit.sim import run_episode
 
     scenario = resolve_scenario(args.scenario, args.seed)
     planner = make_planner(args.planner)
-    follower = make_follower(args.follower) if planner.kind == "path" else None
-    if args.follower != "pure_pursuit" and planner.kind == "command":
+    fspec = follower_spec_for(planner, args.follower)
+    follower = None if fspec == "none" else make_follower(fspec)
+    if args.follower is not None and planner.kind == "command":
         print(
             f"note: {args.planner} outputs commands directly; --follower is ignored",
             file=sys.stderr,
@@ -59,7 +60,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         follower,
         seed=args.seed,
         planner_id=args.planner,
-        follower_id=args.follower,
+        follower_id=None if follower is None else fspec,
         stop_on_collision=not args.continue_after_collision,
     )
     cols = [
@@ -75,7 +76,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     ]
     print(
         f"scenario {scenario.name}  planner {args.planner}"
-        + (f"  follower {args.follower}" if follower else "")
+        + (f"  follower {fspec}" if follower else "")
         + f"  seed {args.seed}"
     )
     print("robot " + " ".join(f"{c:>13}" for c in cols))
@@ -122,7 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run one episode and print its metrics")
     p.add_argument("--planner", required=True, help="planner id, optionally ID:key=value,...")
-    p.add_argument("--follower", default="pure_pursuit", help="follower id (path planners)")
+    p.add_argument(
+        "--follower",
+        default=None,
+        help="follower spec of path planners (default: the planner's own, else pure_pursuit)",
+    )
     p.add_argument("--scenario", required=True, help="scenario family or YAML file")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--plot", help="write a PNG of the episode")

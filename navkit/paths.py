@@ -87,6 +87,32 @@ class TrackedPath:
         th0 = float(np.interp(self.length - w, self.s, th))
         return float((th[-1] - th0) / w)
 
+    def curvature_at(self, s: float, max_curvature: float, window: float = 0.04) -> float:
+        """Signed curvature [1/m] at arc length ``s`` [m]: the change of the poses' own headings
+        over ``window`` [m] of arc length centred on ``s`` (shifted to stay on the path; the
+        whole path when it is shorter). Past the end it is the extension's: the
+        :meth:`end_curvature` for an ``arc`` extension, 0 for ``straight``. Clipped to
+        ``max_curvature`` [1/m]."""
+        if s > self.length:
+            if self.plan.extension != "arc":
+                return 0.0
+            k = self.end_curvature()
+        else:
+            w = min(window, self.length)
+            if w <= 1e-9:
+                return 0.0
+            a = min(max(s - 0.5 * w, 0.0), self.length - w)
+            th = np.unwrap(self.poses[:, 2])
+            k = float((np.interp(a + w, self.s, th) - np.interp(a, self.s, th)) / w)
+        return max(-max_curvature, min(max_curvature, k))
+
+    def heading_at(self, s: float) -> float:
+        """The poses' own heading [rad] at arc length ``s`` [m] (clamped to the path),
+        interpolated in arc length (smoother than the segment direction of
+        :meth:`point_at` for a finely sampled curve)."""
+        s = min(max(s, 0.0), self.length)
+        return float(np.interp(s, self.s, np.unwrap(self.poses[:, 2])))
+
     def extended_point(
         self, s: float, max_curvature: float, extension: str | None = None
     ) -> FloatArray:

@@ -162,6 +162,10 @@ class Planner(ABC):
     """[s] For path planners: replan at least this often; None replans only when done."""
     oracle: bool = False
     """If True the observation carries the whole map, not just what is in sensor range."""
+    preferred_follower: str | None = None
+    """For path planners: the follower spec (``"id[:key=value,...]"``) its paths are made for,
+    e.g. the one a learned planner was trained with. The host uses it when no follower is
+    named; None = the host's default (``pure_pursuit``)."""
 
     Config: ClassVar[type] = NoOptions
     """Frozen dataclass of the planner's options; ``make_planner("id:key=value")`` fills it

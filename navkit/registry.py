@@ -144,6 +144,19 @@ def make_planner(spec: str, **overrides: Any) -> Planner:
     return planner
 
 
+DEFAULT_FOLLOWER = "pure_pursuit"
+"""Follower of path planners that name none (:attr:`Planner.preferred_follower`)."""
+
+
+def follower_spec_for(planner: Planner, requested: str | None) -> str:
+    """The follower spec that drives ``planner``: ``"none"`` for command planners, else the
+    ``requested`` one, else the planner's :attr:`~Planner.preferred_follower`, else
+    :data:`DEFAULT_FOLLOWER`."""
+    if planner.kind == "command":
+        return "none"
+    return requested or planner.preferred_follower or DEFAULT_FOLLOWER
+
+
 def make_follower(spec: str, **overrides: Any) -> Follower:
     """Instantiate a follower from ``"id[:key=value,...]"``."""
     id_, options = parse_spec(spec)
@@ -193,6 +206,11 @@ register_planner(
     "ompl",
     "navkit.planners.ompl_planner:OmplPlanner",
     "OMPL Dubins planner (BIT*, RRT*, Informed RRT*); path to the follower",
+)
+register_follower(
+    "curvature",
+    "navkit.followers.curvature:CurvatureFollower",
+    "curvature feedforward with lateral/heading feedback (continuous across path hand-overs)",
 )
 register_follower(
     "mpc",

@@ -351,17 +351,18 @@ def run_episode(
 
     Each robot gets its own deep copy of ``planner`` (and of ``follower``), reset with the
     same ``seed`` (default: the scenario's) and its robot index. Path planners need a
-    ``follower``; when none is given, pure pursuit is used.
+    ``follower``; when none is given, the planner's ``preferred_follower`` is made (pure
+    pursuit when it names none).
     """
-    from navkit.followers.pure_pursuit import PurePursuit
+    from navkit.registry import follower_spec_for, make_follower
 
     seed = scenario.seed if seed is None else seed
     sim = Simulation(scenario, sensor, seed)
     n = len(sim.robots)
     dt = scenario.robot.dt
     if planner.kind == "path" and follower is None:
-        follower = PurePursuit()
-        follower_id = follower_id or "pure_pursuit"
+        follower_id = follower_spec_for(planner, follower_id)
+        follower = make_follower(follower_id)
     planners = [planner] + [copy.deepcopy(planner) for _ in range(n - 1)]
     followers: list[Follower | None] = [
         None if follower is None else (follower if i == 0 else copy.deepcopy(follower))

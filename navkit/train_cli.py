@@ -37,7 +37,8 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--init-from",
         default=None,
         metavar="RUN_DIR",
-        help="pathrl: fine-tune from another PathRL run's checkpoint; ppo/psd: start from a "
+        help="pathrl: fine-tune from another PathRL run's checkpoint, or from a model .zip or "
+        "shipped name (weights only: a fresh replay buffer and curriculum); ppo/psd: start from a "
         "PPO/PSD checkpoint folder's policy (PPO -> PSD adds the pedestrian-map inputs with zero "
         "weights); only when --out has no checkpoint yet",
     )

@@ -597,8 +597,25 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
         assert {k: v for k, v in cfg.items() if k != "env"} == {
             k: v for k, v in default.items() if k != "env"
         }, name
+    # the session-6 fine-tune: relative's env plus its follower and the steering penalty, one
+    # stage over five families, its own learning_starts, wall limit and evaluation families
+    ft = to_mapping(load_config("relative_la45"))
+    relative = to_mapping(load_config("relative"))
+    got = {k: v for k, v in ft["env"].items() if v != relative["env"][k]}
+    assert got == {
+        "follower": "pure_pursuit:lookahead_min=0.45,lookahead_max=1.0",
+        "steer_change_penalty": 40.0,
+    }
+    assert ft["sac"] == {**relative["sac"], "learning_starts": 1000}
+    assert ft["run"] == {
+        **relative["run"],
+        "max_wall_time": 3600.0,
+        "eval_families": ["static16", "static24"],
+    }
+    (stage,) = ft["curriculum"]["stages"]
+    assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
     names = {p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("velocity")}
-    assert names == set(expected) | {"default", "sd", "quick"}
+    assert names == set(expected) | {"default", "sd", "quick", "relative_la45"}
 
 
 def test_init_from_refuses_missing_or_incompatible_runs(tmp_path: Path) -> None:

@@ -51,6 +51,23 @@ def test_quick_training_end_to_end_and_resume(tmp_path: Path) -> None:
     assert state3["num_timesteps"] >= state2["num_timesteps"] + 300
     assert state3["n_updates"] > state2["n_updates"]
 
+    # A model-only fine-tune (a .zip with its sidecar, as shipped): fresh buffer and
+    # curriculum, another follower; it collects learning_starts transitions, then updates.
+    zipped = tmp_path / "zipped"
+    data3 = to_mapping(cfg)
+    data3["env"]["follower"] = "pure_pursuit:lookahead_min=0.3"
+    data3["run"]["total_env_steps"] = state2["num_timesteps"] + 500
+    train(data3, seed=0, out_dir=zipped, init_from=ck / "model.zip")
+    rec = json.loads((zipped / "init_from.json").read_text())
+    assert rec["replay_buffer"] is False and rec["num_timesteps"] == state2["num_timesteps"]
+    state4 = json.loads((zipped / "checkpoint" / "state.json").read_text())
+    assert state4["num_timesteps"] >= state2["num_timesteps"] + 500
+    assert 0 < state4["n_updates"] - state2["n_updates"] <= 500 - cfg.sac.learning_starts + 2
+    meta = json.loads((zipped / "checkpoint" / "model.json").read_text())
+    assert meta["env"]["follower"] == "pure_pursuit:lookahead_min=0.3"
+    tuned_planner = PathRLPlanner(checkpoint=str(zipped / "checkpoint" / "model.zip"))
+    assert tuned_planner.preferred_follower == "pure_pursuit:lookahead_min=0.3"
+
     # Every saved model carries its env config; the trained model drives the planner.
     assert metadata_path(final).exists() and (ck / "model.json").exists()
     assert (out / "best" / "model.json").exists()

@@ -64,12 +64,7 @@ class PurePursuit(Follower):
         remaining = path.remaining
         if remaining <= cfg.end_tolerance:
             return FollowerCommand(0.0 if goal_is_path_end else state.v, state.delta, True)
-        v_target = robot.max_speed if path.plan.speed is None else path.plan.speed
-        v_target = min(v_target, robot.max_speed)
-        ld = min(
-            max(cfg.lookahead_gain * state.v + cfg.lookahead_min, cfg.lookahead_min),
-            cfg.lookahead_max,
-        )
+        ld = self._lookahead(state.v)
         # Look-ahead point: a distance ld ahead of the projection, but no closer to the robot
         # than ld (standard circle intersection, approximated on the arc length).
         # Beyond the end of the path the target continues as the plan says (straight along
@@ -82,12 +77,35 @@ class PurePursuit(Follower):
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         dist = math.hypot(lx, ly)
         kappa = 0.0 if dist < 1e-9 else 2.0 * ly / (dist * dist)
-        delta = math.atan(robot.wheelbase * kappa)
+        return FollowerCommand(
+            self._speed(state, path, kappa, goal_is_path_end),
+            math.atan(robot.wheelbase * kappa),
+            False,
+        )
+
+    def _lookahead(self, v: float) -> float:
+        """Look-ahead distance [m] at speed ``v`` [m/s]."""
+        cfg = self.config
+        return min(
+            max(cfg.lookahead_gain * v + cfg.lookahead_min, cfg.lookahead_min), cfg.lookahead_max
+        )
+
+    def _speed(
+        self, state: RobotState, path: TrackedPath, kappa: float, goal_is_path_end: bool
+    ) -> float:
+        """Speed command [m/s] for curvature command ``kappa`` [1/m]: the target speed, lowered
+        by the lateral-acceleration limit on the curvature ahead and, on the path to the goal,
+        by the stopping distance; never below the creep speed."""
+        cfg = self.config
+        robot = self.robot
+        remaining = path.remaining
+        v_target = robot.max_speed if path.plan.speed is None else path.plan.speed
+        v_target = min(v_target, robot.max_speed)
+        ld = self._lookahead(state.v)
         k_ahead = max(path.curvature_ahead(path.progress, max(ld, 2 * state.v)), abs(kappa))
         v = v_target
         if k_ahead > 1e-6:
             v = min(v, math.sqrt(cfg.max_lateral_accel / k_ahead))
         if goal_is_path_end:
             v = min(v, math.sqrt(2.0 * cfg.stop_decel * remaining))
-        v = max(v, min(cfg.min_speed, v_target))
-        return FollowerCommand(v, delta, False)
+        return max(v, min(cfg.min_speed, v_target))
