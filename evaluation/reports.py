@@ -100,13 +100,17 @@ ABLATION_ACTION_MAP: dict[str, str] = {
     "PathRL, box map (session 2)": "pathrl:checkpoint=box",
     "PathRL, second-difference map": "pathrl:checkpoint=sd_final",
     "PathRL, second-difference map, 74k snapshot": "pathrl:checkpoint=sd74k",
-    "PathRL, steering-relative map + arc extension (default)": "pathrl",
+    "PathRL, steering-relative map + arc extension, 110k": "pathrl:checkpoint=relative110k",
+    "PathRL, same, fine-tuned: 0.75 m look-ahead, steering penalty (default)": "pathrl",
 }
 """The first two rows are the final checkpoints of two runs that differ only in the map; the
 third is a snapshot of the second run chosen on validation seeds (the session-4 default); the
-fourth, the shipped default, is the final model of a run that differs from the second only
+fourth (the session-5 default) is the final model of a run that differs from the second only
 in the map (steering-relative), the steering observation and the arc extension of its paths
-(110k env steps instead of 214k)."""
+(110k env steps instead of 214k); the fifth, the shipped default, fine-tunes the fourth for 90k
+env steps under pure pursuit with a 0.75 m look-ahead, with the steering-change penalty and
+static24 in the scene mix. Each row runs with its own follower (``preferred_follower``: the
+fourth with the 0.75 m look-ahead chosen for it on validation seeds)."""
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",
@@ -301,7 +305,7 @@ def default_tables() -> tuple[TableSpec, ...]:
         ),
         TableSpec(
             "table6",
-            "Table VI (ours, not in the paper): the action map of the Bézier control points",
+            "Table VI (ours, not in the paper): the Bézier action map, and the follower",
             ABLATION_ACTION_MAP,
             ("static16", "static24", "dyn4x4"),
             ("SUCC", "CUR", "LEN", "TIME", "dtheta"),
@@ -311,8 +315,12 @@ def default_tables() -> tuple[TableSpec, ...]:
             "most 39 degrees per path; the second-difference map (navkit.learned.bezier) keeps "
             "the same bound and turns up to 67; the steering-relative map keeps that bound and "
             "starts every path at the robot's current curvature (within 0.75 1/m), and its "
-            "paths are continued past their end along their end curvature. All models: same "
-            "reward, curriculum and SAC settings, seed 0, trained here (see their model cards).",
+            "paths are continued past their end along their end curvature. The first four: "
+            "same reward, curriculum and SAC settings, seed 0, pure pursuit in training. The "
+            "default fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m "
+            "look-ahead (instead of 0.45 m at 0.6 m/s), with a steering-change penalty of 40 per "
+            "rad and static24 in the scenes; the fourth runs here with that look-ahead too, "
+            "chosen for it on validation seeds. All trained here (see their model cards).",
         ),
     )
 

@@ -153,8 +153,8 @@ def ship(
             for e in evals
         ],
         "",
-        "## Evaluation (held-out seeds 0..N-1, pathrl planner + pure pursuit, "
-        "navkit.sim.run_episode, navkit.metrics)",
+        "## Evaluation (held-out seeds 0..N-1, pathrl planner + its follower "
+        f"`{env_cfg.follower}`, navkit.sim.run_episode, navkit.metrics)",
         "",
         table(results),
         "",
