@@ -6,6 +6,7 @@ EPISODES ?= 1000
 WORKERS ?=
 EXECUTOR ?= local
 ADDRESS ?=
+SKIP    ?=
 EXTRAS  ?= dev
 
 .PHONY: install demo test test-all lint typecheck bench reports clean
@@ -41,7 +42,7 @@ bench: install
 	$(BIN)/python benchmarks/run_all.py
 
 reports: install
-	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(ADDRESS),--address $(ADDRESS),) $(if $(WORKERS),--workers $(WORKERS),)
+	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(ADDRESS),--address $(ADDRESS),) $(if $(WORKERS),--workers $(WORKERS),) $(if $(SKIP),--skip $(SKIP),)
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache *.egg-info

@@ -241,6 +241,9 @@ class ReportConfig:
     seed: int = 0
     follower: str | None = None
     """Follower of every path planner; None = each planner's own (``preferred_follower``)."""
+    skip: tuple[str, ...] = ()
+    """Planner ids not run in this build (their rows read 'not available: skipped'); a
+    later build without it runs only what the cache lacks."""
     tables: tuple[TableSpec, ...] = ()
     speed_models: dict[str, str] = field(default_factory=lambda: dict(SPEED_MODELS))
     speed_scenarios: tuple[str, ...] = ("static16", "agents8")
@@ -338,16 +341,33 @@ class Availability:
 
 
 def check_availability(
-    specs: Sequence[str], scenarios: Sequence[str], follower: str | None
+    specs: Sequence[str],
+    scenarios: Sequence[str],
+    follower: str | None,
+    skip: Sequence[str] = (),
 ) -> Availability:
     """Try to make every planner and scenario; record what fails and why (one line).
-    ``follower`` None gives each path planner its own (``preferred_follower``)."""
-    from navkit.registry import follower_spec_for, make_follower, make_planner
+    ``follower`` None gives each path planner its own (``preferred_follower``). Specs whose
+    planner id is in ``skip`` are not made and are listed as skipped."""
+    from navkit.registry import (
+        UnknownIdError,
+        follower_spec_for,
+        make_follower,
+        make_planner,
+        parse_spec,
+        planner_ids,
+    )
 
     av = Availability()
     if follower is not None:
         make_follower(follower)  # an unknown follower is an error, not a missing planner
+    unknown = sorted(set(skip) - set(planner_ids()))
+    if unknown:
+        raise UnknownIdError(f"--skip: unknown planner(s) {unknown}; known: {planner_ids()}")
     for spec in dict.fromkeys(specs):
+        if parse_spec(spec)[0] in skip:
+            av.missing[spec] = "skipped (--skip): not run in this build; cached rows stay cached"
+            continue
         try:
             p = make_planner(spec)
         except Exception as e:  # any failure to build = not available, with the reason
@@ -786,7 +806,7 @@ def build_reports(
     all_specs += list(cfg.speed_models.values())
     speed_variants = [f"{s}@max_speed={v:g}" for s in cfg.speed_scenarios for v in cfg.speeds]
     all_scen = [s for t in cfg.tables for s in t.scenarios] + speed_variants
-    av = check_availability(all_specs, all_scen, cfg.follower)
+    av = check_availability(all_specs, all_scen, cfg.follower, cfg.skip)
     out.mkdir(parents=True, exist_ok=True)
     cache.mkdir(parents=True, exist_ok=True)
     runner_main = runner_main or CoreRunner(stop_on_collision=True)
@@ -1124,6 +1144,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     add_executor_arguments(ap)
     ap.add_argument("--gallery-max", type=int, default=8)
+    ap.add_argument(
+        "--skip",
+        default="",
+        help="comma-separated planner ids not to run in this build (e.g. one still training)",
+    )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     try:
@@ -1136,6 +1161,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             long_episodes=args.long_episodes,
             seed=args.seed,
             gallery_max=args.gallery_max,
+            skip=tuple(s for s in args.skip.split(",") if s),
         )
         res = build_reports(
             cfg,

@@ -519,6 +519,21 @@ def test_reports_small_with_unavailable_methods(tmp_path: Path) -> None:
     assert first == {n: (out / n).read_text() for n in first}  # same numbers from the cache
 
 
+def test_report_skip_lists_the_skipped_planners_and_rejects_unknown_ids() -> None:
+    from navkit.evaluation import reports as rp
+
+    from navkit.registry import UnknownIdError
+
+    av = rp.check_availability(
+        ["straight", "straight:spacing=0.1", "ompl"], ["empty"], None, skip=("straight",)
+    )
+    assert set(av.missing) == {"straight", "straight:spacing=0.1"}
+    assert all("skipped (--skip)" in why for why in av.missing.values())
+    assert set(av.runs) == {"ompl"}
+    with pytest.raises(UnknownIdError, match="nosuch"):
+        rp.check_availability(["straight"], ["empty"], None, skip=("nosuch",))
+
+
 @pytest.mark.slow
 def test_cli_sigkill_halfway_then_resume(tmp_path: Path) -> None:
     """``navkit compare`` on the real simulator, killed with SIGKILL once the store has some
