@@ -721,7 +721,9 @@ def failure_gallery(
     stop_on_collision: dict[str, bool],
 ) -> tuple[list[dict[str, Any]], int]:
     """Replay failed episodes to PNG under ``out_dir/<cause>/``; returns the failure list
-    (with whether each replay reproduced the stored outcome) and the replay mismatches."""
+    (with whether each replay reproduced the stored outcome) and the replay mismatches.
+    Images an earlier build left there that this one did not draw are removed, so the gallery
+    shows exactly the listed failures."""
     from navkit.render import plot_episodes
 
     failures: dict[tuple[str, int, int, str], list[dict[str, Any]]] = {}
@@ -733,6 +735,7 @@ def failure_gallery(
     listed: list[dict[str, Any]] = []
     shown: dict[tuple[str, str, str], int] = {}
     mismatches = 0
+    drawn: set[Path] = set()
     for (planner, seed, ep, scen), rs in sorted(failures.items()):
         for r in rs:
             cause = CAUSES.get(r["outcome"], r["outcome"])
@@ -776,9 +779,16 @@ def failure_gallery(
             title=f"{labels.get(planner, planner)} {scen} seed "
             f"{seed}: {', '.join(sorted(set(stored.values())))}",
         )
+        drawn.add(path)
         for item in listed[-len(rs) :]:
             item["image"] = str(path.relative_to(out_dir.parent))
             item["replay_matches"] = ok
+    for stale in sorted(out_dir.glob("*/*.png")):
+        if stale not in drawn:
+            stale.unlink()
+    for d in out_dir.glob("*/"):
+        if d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
     return listed, mismatches
 
 

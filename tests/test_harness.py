@@ -519,6 +519,19 @@ def test_reports_small_with_unavailable_methods(tmp_path: Path) -> None:
     assert first == {n: (out / n).read_text() for n in first}  # same numbers from the cache
 
 
+def test_failure_gallery_removes_images_an_earlier_build_left(tmp_path: Path) -> None:
+    from navkit.evaluation import reports as rp
+
+    old = tmp_path / "failures" / "timeout" / "PPO_static16_7.png"
+    old.parent.mkdir(parents=True)
+    old.write_bytes(b"png")
+    keep = tmp_path / "failures" / "notes.txt"  # not a gallery image
+    keep.write_text("x")
+    listed, mismatches = rp.failure_gallery([], {}, 8, tmp_path / "failures", {})
+    assert listed == [] and mismatches == 0
+    assert not old.exists() and not old.parent.exists() and keep.exists()
+
+
 def test_report_skip_lists_the_skipped_planners_and_rejects_unknown_ids() -> None:
     from navkit.evaluation import reports as rp
 
