@@ -155,8 +155,6 @@ class PathRLEnvConfig:
             f"unknown {self.path_extension!r}; known: {list(PATH_EXTENSIONS)}",
         )
         require(self.safety_distance >= 0, "safety_distance", "must be >= 0")
-        from navkit.registry import make_follower
-
         try:
             make_follower(self.follower)
         except NavkitError as e:

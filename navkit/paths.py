@@ -29,6 +29,8 @@ class TrackedPath:
         self.poses = poses[keep]
         self.times = None if plan.times is None else np.asarray(plan.times, float)[keep]
         self.xy = self.poses[:, :2]
+        self._headings = np.unwrap(self.poses[:, 2])
+        """The poses' own headings [rad], unwrapped (read per control step by followers)."""
         d = np.hypot(np.diff(self.xy[:, 0]), np.diff(self.xy[:, 1]))
         self.s = np.concatenate(([0.0], np.cumsum(d)))
         self.length = float(self.s[-1])
@@ -83,7 +85,7 @@ class TrackedPath:
         w = min(window, self.length / 3.0)
         if w <= 1e-9:
             return 0.0
-        th = np.unwrap(self.poses[:, 2])
+        th = self._headings
         th0 = float(np.interp(self.length - w, self.s, th))
         return float((th[-1] - th0) / w)
 
@@ -102,7 +104,7 @@ class TrackedPath:
             if w <= 1e-9:
                 return 0.0
             a = min(max(s - 0.5 * w, 0.0), self.length - w)
-            th = np.unwrap(self.poses[:, 2])
+            th = self._headings
             k = float((np.interp(a + w, self.s, th) - np.interp(a, self.s, th)) / w)
         return max(-max_curvature, min(max_curvature, k))
 
@@ -111,7 +113,7 @@ class TrackedPath:
         interpolated in arc length (smoother than the segment direction of
         :meth:`point_at` for a finely sampled curve)."""
         s = min(max(s, 0.0), self.length)
-        return float(np.interp(s, self.s, np.unwrap(self.poses[:, 2])))
+        return float(np.interp(s, self.s, self._headings))
 
     def extended_point(
         self, s: float, max_curvature: float, extension: str | None = None

@@ -30,7 +30,6 @@ from dataclasses import dataclass
 from navkit.config import require
 from navkit.followers.pure_pursuit import PurePursuit, PurePursuitConfig
 from navkit.paths import TrackedPath
-from navkit.planning import FollowerCommand
 from navkit.robot import RobotState
 
 
@@ -52,18 +51,17 @@ class CurvatureFollowerConfig(PurePursuitConfig):
 
 
 class CurvatureFollower(PurePursuit):
-    """Curvature feedforward plus lateral/heading feedback; pure pursuit's speed law."""
+    """Curvature feedforward plus lateral/heading feedback; pure pursuit's end test and speed
+    law (only the steering hook differs)."""
 
     Config = CurvatureFollowerConfig
     config: CurvatureFollowerConfig
 
-    def command(
-        self, state: RobotState, path: TrackedPath, goal_is_path_end: bool
-    ) -> FollowerCommand:
+    def _curvature(
+        self, state: RobotState, path: TrackedPath, goal_is_path_end: bool, ld: float
+    ) -> float:
         cfg = self.config
-        robot = self.robot
-        if path.remaining <= cfg.end_tolerance:
-            return FollowerCommand(0.0 if goal_is_path_end else state.v, state.delta, True)
+        k_max = self.robot.max_curvature
         s = path.progress
         # Tracking errors at the projection, in the path's frame there.
         x_r, y_r, _ = path.point_at(s)
@@ -71,15 +69,10 @@ class CurvatureFollower(PurePursuit):
         e_y = -math.sin(th_r) * (state.x - x_r) + math.cos(th_r) * (state.y - y_r)
         e_psi = (state.theta - th_r + math.pi) % (2.0 * math.pi) - math.pi
         # Feedforward: the curvature a little ahead (a path to the goal ends straight).
-        k_max = robot.max_curvature
-        k_ref = 0.0 if goal_is_path_end and s + cfg.preview > path.length else None
-        if k_ref is None:
+        if goal_is_path_end and s + cfg.preview > path.length:
+            k_ref = 0.0
+        else:
             k_ref = path.curvature_at(s + cfg.preview, k_max)
         k_y = cfg.bandwidth**2
         k_psi = 2.0 * cfg.damping * cfg.bandwidth
-        kappa = max(-k_max, min(k_max, k_ref - k_y * e_y - k_psi * e_psi))
-        return FollowerCommand(
-            self._speed(state, path, kappa, goal_is_path_end),
-            math.atan(robot.wheelbase * kappa),
-            False,
-        )
+        return max(-k_max, min(k_max, k_ref - k_y * e_y - k_psi * e_psi))

@@ -59,29 +59,33 @@ class PurePursuit(Follower):
     def command(
         self, state: RobotState, path: TrackedPath, goal_is_path_end: bool
     ) -> FollowerCommand:
-        cfg = self.config
-        robot = self.robot
-        remaining = path.remaining
-        if remaining <= cfg.end_tolerance:
+        if path.remaining <= self.config.end_tolerance:
             return FollowerCommand(0.0 if goal_is_path_end else state.v, state.delta, True)
         ld = self._lookahead(state.v)
+        kappa = self._curvature(state, path, goal_is_path_end, ld)
+        return FollowerCommand(
+            self._speed(state, path, kappa, goal_is_path_end, ld),
+            math.atan(self.robot.wheelbase * kappa),
+            False,
+        )
+
+    def _curvature(
+        self, state: RobotState, path: TrackedPath, goal_is_path_end: bool, ld: float
+    ) -> float:
+        """Hook: the curvature command [1/m] of the steering law, ``ld`` [m] the look-ahead.
+        Pure pursuit: the arc through the look-ahead point, ``2 sin(alpha) / l_d``."""
         # Look-ahead point: a distance ld ahead of the projection, but no closer to the robot
         # than ld (standard circle intersection, approximated on the arc length).
         # Beyond the end of the path the target continues as the plan says (straight along
         # the final heading, so the robot arrives aligned, or along the end curvature); a
         # path that ends at the goal is always extended straight.
         ext = "straight" if goal_is_path_end else None
-        target = path.extended_point(path.progress + ld, robot.max_curvature, ext)
+        target = path.extended_point(path.progress + ld, self.robot.max_curvature, ext)
         dx, dy = target[0] - state.x, target[1] - state.y
         c, s = math.cos(state.theta), math.sin(state.theta)
         lx, ly = c * dx + s * dy, -s * dx + c * dy
         dist = math.hypot(lx, ly)
-        kappa = 0.0 if dist < 1e-9 else 2.0 * ly / (dist * dist)
-        return FollowerCommand(
-            self._speed(state, path, kappa, goal_is_path_end),
-            math.atan(robot.wheelbase * kappa),
-            False,
-        )
+        return 0.0 if dist < 1e-9 else 2.0 * ly / (dist * dist)
 
     def _lookahead(self, v: float) -> float:
         """Look-ahead distance [m] at speed ``v`` [m/s]."""
@@ -91,17 +95,21 @@ class PurePursuit(Follower):
         )
 
     def _speed(
-        self, state: RobotState, path: TrackedPath, kappa: float, goal_is_path_end: bool
+        self,
+        state: RobotState,
+        path: TrackedPath,
+        kappa: float,
+        goal_is_path_end: bool,
+        ld: float,
     ) -> float:
-        """Speed command [m/s] for curvature command ``kappa`` [1/m]: the target speed, lowered
-        by the lateral-acceleration limit on the curvature ahead and, on the path to the goal,
-        by the stopping distance; never below the creep speed."""
+        """Speed command [m/s] for curvature command ``kappa`` [1/m] and look-ahead ``ld`` [m]:
+        the target speed, lowered by the lateral-acceleration limit on the curvature ahead and,
+        on the path to the goal, by the stopping distance; never below the creep speed."""
         cfg = self.config
         robot = self.robot
         remaining = path.remaining
         v_target = robot.max_speed if path.plan.speed is None else path.plan.speed
         v_target = min(v_target, robot.max_speed)
-        ld = self._lookahead(state.v)
         k_ahead = max(path.curvature_ahead(path.progress, max(ld, 2 * state.v)), abs(kappa))
         v = v_target
         if k_ahead > 1e-6:
