@@ -320,15 +320,13 @@ def check_init_source(cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
     """Refuse an ``init_from`` source that ``cfg`` cannot start from (before anything is
     written): not a checkpoint folder, another algorithm, other action scaling or goal
     observation. Returns the source's ``env_config.json`` record."""
-    if cfg.algo not in ("ppo", "psd"):
-        raise ConfigError(f"init_from: supported for ppo and psd, not {cfg.algo}")
     if not ((source / "model.zip").exists() and (source / "env_config.json").exists()):
         raise ConfigError(
             f"init_from: {source} is not a checkpoint folder (needs model.zip and env_config.json)"
         )
     rec: dict[str, Any] = json.loads((source / "env_config.json").read_text())
     src_algo = rec.get("algo")
-    allowed = {"ppo": ("ppo",), "psd": ("ppo", "psd")}[cfg.algo]
+    allowed = {"ppo": ("ppo",), "psd": ("ppo", "psd"), "sac": ("sac",)}[cfg.algo]
     if src_algo not in allowed:
         raise ConfigError(
             f"init_from: {source} holds a {src_algo!r} policy; {cfg.algo} can start from "
@@ -345,9 +343,12 @@ def check_init_source(cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
 
 
 def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> dict[str, Any]:
-    """Load the policy weights of the PPO/PSD checkpoint folder ``source`` (``model.zip`` and
+    """Load the policy weights of the checkpoint folder ``source`` (``model.zip`` and
     ``env_config.json``, e.g. ``learned/checkpoints/ppo``) into ``model``, a freshly built
-    PPO/PSD model of ``cfg``; returns the record written to ``init_from.json``.
+    model of ``cfg``; returns the record written to ``init_from.json``. A SAC policy's
+    weights are its actor, critics and target critics; its learned entropy coefficient comes
+    with them (a fresh ``auto`` coefficient starts at 1, hundreds of times the trained one,
+    and would first undo the policy).
 
     From a PPO source into PSD, the first convolution's weights for the three extra
     pedestrian-map channels are zero, so the new policy computes exactly the source's
@@ -360,7 +361,7 @@ def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> 
     rec = check_init_source(cfg, source)
     src_algo = rec.get("algo")
     model_file = source / "model.zip"
-    _, params, _ = load_from_zip_file(model_file, device="cpu")
+    _, params, variables = load_from_zip_file(model_file, device="cpu")
     assert params is not None
     src_state: dict[str, torch.Tensor] = dict(params["policy"])
     target = model.policy.state_dict()
@@ -388,6 +389,12 @@ def init_from_checkpoint(model: Any, cfg: VelocityTrainConfig, source: Path) -> 
                 f"{tuple(t.shape)} here (network config differs)"
             )
     model.policy.load_state_dict(new_state)
+    if cfg.algo == "sac":
+        src_log = (variables or {}).get("log_ent_coef")
+        own_log = getattr(model, "log_ent_coef", None)
+        if src_log is not None and own_log is not None:
+            with torch.no_grad():
+                own_log.copy_(src_log.reshape(own_log.shape))
     return {
         "source": str(source),
         "source_algo": src_algo,

@@ -1,4 +1,4 @@
-"""``navkit train ppo|psd --init-from``: starting a run from another policy's weights."""
+"""``navkit train ppo|psd|sac --init-from``: starting a run from another policy's weights."""
 
 from __future__ import annotations
 
@@ -73,7 +73,7 @@ def test_init_from_refuses_other_networks_algos_and_folders(
     with pytest.raises(ConfigError, match="not a checkpoint folder"):
         vt.init_from_checkpoint(psd, cfg, tmp_path)
     sac, sac_cfg, env = _model("sac")
-    with pytest.raises(ConfigError, match="supported for ppo and psd, not sac"):
+    with pytest.raises(ConfigError, match="'ppo' policy; sac can start from sac"):
         vt.init_from_checkpoint(sac, sac_cfg, folder)
     env.close()
     # a PSD source cannot start a PPO run (PPO has no pedestrian channels)
@@ -95,6 +95,38 @@ def test_init_from_refuses_other_networks_algos_and_folders(
     (psd_folder / "env_config.json").write_text(json.dumps(slow))
     assert vt.check_init_source(ppo_cfg, _with_algo(psd_folder, "ppo"))["env"]["max_speed"] == 0.2
     env.close()
+
+
+def test_sac_from_sac_computes_the_source_policy_and_keeps_its_entropy_coefficient(
+    tmp_path: Path,
+) -> None:
+    src, cfg, env = _model("sac")
+    gen = torch.Generator().manual_seed(1)
+    with torch.no_grad():
+        for p in src.policy.parameters():
+            p.add_(0.2 * torch.randn(p.shape, generator=gen))
+        src.log_ent_coef.fill_(float(np.log(0.004)))
+    save_checkpoint_folder(src, "sac", cfg.env, tmp_path, env_steps=77, wall_s=1.0)
+    new, _, env2 = _model("sac")
+    assert abs(float(new.log_ent_coef.detach().exp()) - 0.004) > 0.1  # a fresh "auto" starts at 1
+    rec = vt.init_from_checkpoint(new, cfg, tmp_path)
+    assert rec["source_algo"] == "sac" and rec["source_env_steps"] == 77
+    obs = env.reset()
+    a_src = src.predict(obs, deterministic=True)[0]
+    np.testing.assert_allclose(new.predict(obs, deterministic=True)[0], a_src, atol=1e-6)
+    assert np.abs(a_src).max() > 1e-3
+    with torch.no_grad():
+        t = new.policy.obs_to_tensor(obs)[0]
+        a = torch.as_tensor(a_src, dtype=torch.float32)
+        for q_new, q_src in zip(
+            new.critic_target(t, a),
+            src.critic_target(src.policy.obs_to_tensor(obs)[0], a),
+            strict=True,
+        ):
+            np.testing.assert_allclose(q_new.numpy(), q_src.numpy(), atol=1e-5)
+    assert float(new.log_ent_coef.detach().exp()) == pytest.approx(0.004, rel=1e-5)
+    env.close()
+    env2.close()
 
 
 def _with_algo(folder: Path, algo: str) -> Path:
