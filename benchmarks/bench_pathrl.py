@@ -3,7 +3,7 @@
 Usage::
 
     .venv/bin/python benchmarks/bench_pathrl.py [--threads 2] [--batch 256] [--steps 200]
-        [--variants fp32,shared,bf16,channels_last] [--env]
+        [--variants fp32,shared,bf16,channels_last] [--env] [--malloc keep|default|ab]
 
 Gradient steps are timed by calling ``SAC.train(gradient_steps=1, batch_size)`` repeatedly on
 a replay buffer pre-filled with random observations of the PathRL layout; the script prints
@@ -83,7 +83,11 @@ def fill_replay(model: Any, env: _RandomEnv, n: int = 2000, seed: int | None = N
         obs = nxt
 
 
-def bench_grad(variant: str, batch: int, steps: int) -> None:
+def bench_grad(variant: str, batch: int, steps: int, malloc: str = "keep") -> None:
+    """Time ``steps`` gradient steps of ``variant``. ``malloc``: ``keep`` (glibc thresholds as
+    training sets them, navkit.learned.allocator), ``default`` (glibc's initial 128 KiB), or
+    ``ab`` (alternate blocks of 25 steps between the two in this process, both reported)."""
+    from navkit.learned import allocator
     from navkit.learned.networks import count_parameters, policy_kwargs
     from navkit.learned.sac import SharedEncoderSAC
     from stable_baselines3 import SAC
@@ -119,19 +123,31 @@ def bench_grad(variant: str, batch: int, steps: int) -> None:
         if variant.endswith("bf16")
         else contextlib.nullcontext()
     )
-    ts = []
+    modes = ["keep", "default"] if malloc == "ab" else [malloc]
+    times: dict[str, list[float]] = {m: [] for m in modes}
+    block = 25 if malloc == "ab" else steps + 10
     with ctx:
-        for i in range(steps + 10):
+        i = 0
+        while sum(len(t) for t in times.values()) < steps * len(modes):
+            mode = modes[(i // block) % len(modes)]
+            if i % block == 0:
+                keep = mode == "keep"
+                allocator.set_malloc_thresholds(
+                    allocator.MMAP_THRESHOLD_BYTES if keep else allocator.GLIBC_DEFAULT_BYTES,
+                    allocator.TRIM_THRESHOLD_BYTES if keep else allocator.GLIBC_DEFAULT_BYTES,
+                )
             t0 = time.perf_counter()
             model.train(gradient_steps=1, batch_size=batch)
-            if i >= 10:
-                ts.append(time.perf_counter() - t0)
-    med, p95 = _stats(ts)
-    print(
-        f"{variant:14s} params actor={count_parameters(model.actor)} "
-        f"critic={count_parameters(model.critic)} total={count_parameters(model.policy)} | "
-        f"grad step median {med * 1e3:.1f} ms p95 {p95 * 1e3:.1f} ms -> {1 / med:.1f} steps/s"
-    )
+            if i % block >= 3 and i >= 10 and len(times[mode]) < steps:
+                times[mode].append(time.perf_counter() - t0)
+            i += 1
+    for mode, ts in times.items():
+        med, p95 = _stats(ts)
+        print(
+            f"{variant:14s} malloc={mode} params actor={count_parameters(model.actor)} "
+            f"critic={count_parameters(model.critic)} total={count_parameters(model.policy)} | "
+            f"grad step median {med * 1e3:.1f} ms p95 {p95 * 1e3:.1f} ms -> {1 / med:.1f} steps/s"
+        )
 
 
 def bench_env(n: int) -> None:
@@ -196,12 +212,19 @@ def main() -> None:
     )
     p.add_argument("--env", action="store_true")
     p.add_argument("--env-steps", type=int, default=500)
+    p.add_argument(
+        "--malloc",
+        choices=("keep", "default", "ab"),
+        default="keep",
+        help="glibc allocation thresholds: as training sets them (keep), glibc's (default), "
+        "or alternating blocks of both in one process (ab)",
+    )
     a = p.parse_args()
     torch.set_num_threads(a.threads)
     print(f"torch threads={torch.get_num_threads()} batch={a.batch}")
     for v in a.variants.split(","):
         if v:
-            bench_grad(v, a.batch, a.steps)
+            bench_grad(v, a.batch, a.steps, a.malloc)
     if a.env:
         torch.set_num_threads(1)
         bench_env(a.env_steps)

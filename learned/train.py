@@ -39,6 +39,7 @@ from typing import Any, Literal
 
 import numpy as np
 import yaml
+from navkit.learned.allocator import keep_freed_memory
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, paper_curriculum
 from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 from navkit.learned.pathrl_planner import write_metadata
@@ -507,6 +508,7 @@ def train(
     thunks = [_make_env(env_cfg, base_seed + i) for i in range(n)]
     venv = SubprocVecEnv(thunks) if cfg.run.vec == "subproc" and n > 1 else DummyVecEnv(thunks)
     torch.set_num_threads(cfg.run.torch_threads)  # DummyVecEnv thunks ran in this process
+    keep_freed_memory()  # the learner's per-step buffers stay warm (navkit.learned.allocator)
 
     scaled = _ScaleReward(venv, cfg.run.reward_scale)
     s = cfg.sac

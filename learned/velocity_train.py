@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from navkit.learned.allocator import keep_freed_memory
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage
 from navkit.learned.velocity_env import VelocityEnv, VelocityEnvConfig
 from navkit.learned.velocity_planners import save_checkpoint_folder
@@ -676,6 +677,7 @@ def train(
     wall0 = time.time()
     tracker = CurriculumTracker(cfg.curriculum)
     env = make_vec_env(cfg, seed)
+    keep_freed_memory()  # after the env workers start: only the learner needs it
     previous_handler = _terminate_workers_on_sigterm(env)
     ck = out / "checkpoint"
     tb = str(out / "tb")
