@@ -3,7 +3,7 @@
 # trained on static16, the family its targets are on (held-out static16 0.185). This run starts
 # from its weights, critics and entropy coefficient (`--init-from`; the 2.5 GB replay buffer is
 # not carried) on the curriculum's second stage, the one PPO trained on (static16 and static4,
-# 0.8 / 0.2), with the same algorithm settings. Its 45 min bring SAC's training to 113 min,
+# 0.8 / 0.2), with the same algorithm settings. Its 60 min bring SAC's training to 128 min,
 # beyond PathRL's 81.
 #   navkit train sac --config static16_from_sac --init-from learned/checkpoints/sac \
 #       --out runs/sac/static16_from_sac
@@ -35,4 +35,4 @@ eval_every: 100000
 eval_episodes: 20
 eval_families: [static16, dyn4x4]
 checkpoint_every: 1000000   # the final model is written at the end; no 2.5 GB mid-run checkpoints
-max_wall_s: 2700
+max_wall_s: 3600
