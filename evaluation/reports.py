@@ -101,15 +101,17 @@ ABLATION_ACTION_MAP: dict[str, str] = {
     "PathRL, second-difference map": "pathrl:checkpoint=sd_final",
     "PathRL, second-difference map, 74k snapshot": "pathrl:checkpoint=sd74k",
     "PathRL, steering-relative map + arc extension, 110k": "pathrl:checkpoint=relative110k",
-    "PathRL, same, fine-tuned: 0.75 m look-ahead, steering penalty (default)": "pathrl",
+    "PathRL, same, fine-tuned: 0.75 m look-ahead, steering penalty": "pathrl:checkpoint=la45_ft",
+    "PathRL, same, continued on a static-weighted mix (default)": "pathrl",
 }
 """The first two rows are the final checkpoints of two runs that differ only in the map; the
 third is a snapshot of the second run chosen on validation seeds (the session-4 default); the
 fourth (the session-5 default) is the final model of a run that differs from the second only
 in the map (steering-relative), the steering observation and the arc extension of its paths
-(110k env steps instead of 214k); the fifth, the shipped default, fine-tunes the fourth for 90k
-env steps under pure pursuit with a 0.75 m look-ahead, with the steering-change penalty and
-static24 in the scene mix. Each row runs with its own follower (``preferred_follower``: the
+(110k env steps instead of 214k); the fifth (the session-6 default) fine-tunes the fourth for
+90k env steps under pure pursuit with a 0.75 m look-ahead, with the steering-change penalty and
+static24 in the scene mix; the sixth, the shipped default, continues the fifth's run for 87k
+env steps with static16 and static24 at 0.35 each of the mix. Each row runs with its own follower (``preferred_follower``: the
 fourth with the 0.75 m look-ahead chosen for it on validation seeds)."""
 
 SCEN_LABELS = {
