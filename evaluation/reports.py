@@ -81,7 +81,11 @@ METHODS: dict[str, str] = {
 LEARNED = ("PPO", "SAC", "PSD", "PathRL")
 
 #: The 0.2 m/s models of the speed-robustness figure (planner option naming the checkpoint).
-SPEED_MODELS: dict[str, str] = {m: f"{METHODS[m]}:checkpoint=speed02" for m in LEARNED}
+SPEED_MODELS: dict[str, str] = {
+    m: f"{METHODS[m]}:checkpoint=speed02,speed_from_robot=true" for m in LEARNED
+}
+"""The 0.2 m/s models, each commanding fractions of the tested robot's ``max_speed`` (the
+variant ``family@max_speed=v``), not of its training speed."""
 SPEEDS = (0.2, 0.4, 0.6, 0.8)
 
 #: Ablation variants of PathRL. The ablation models were trained with the session-4 default's
@@ -111,8 +115,9 @@ in the map (steering-relative), the steering observation and the arc extension o
 (110k env steps instead of 214k); the fifth (the session-6 default) fine-tunes the fourth for
 90k env steps under pure pursuit with a 0.75 m look-ahead, with the steering-change penalty and
 static24 in the scene mix; the sixth, the shipped default, continues the fifth's run for 87k
-env steps with static16 and static24 at 0.35 each of the mix. Each row runs with its own follower (``preferred_follower``: the
-fourth with the 0.75 m look-ahead chosen for it on validation seeds)."""
+env steps with static16 and static24 at 0.35 each of the mix. Each row runs with its own
+follower (``preferred_follower``: the fourth with the 0.75 m look-ahead chosen for it on
+validation seeds)."""
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",

@@ -58,6 +58,10 @@ class PathRLPlannerConfig:
     ``learned/checkpoints/pathrl_stage1.zip``); '' = the shipped default checkpoint."""
     speed: float = 0.0
     """Path speed [m/s]; 0 = the speed the checkpoint was trained with."""
+    speed_from_robot: bool = False
+    """Drive each path at the scenario robot's ``max_speed`` [m/s] (overrides ``speed``): the
+    paper's speed-robustness test, a policy trained at 0.2 m/s driven under a 0.4-0.8 m/s limit
+    (``static16@max_speed=0.8``)."""
     safety_distance: float = -1.0
     """Replan when the footprint clearance drops below this [m]; < 0 = as in training."""
 
@@ -203,6 +207,8 @@ class PathRLPlanner(Planner):
         self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
         self._walls = ctx.scenario.walls
         self._robot = ctx.robot
+        if self.config.speed_from_robot:
+            self.speed = ctx.robot.max_speed
         self.planned_paths = []
         self.actions = []
 

@@ -21,6 +21,7 @@ slower than with 1 when the cores were busy (OpenMP spin-waiting); 0 leaves torc
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 from dataclasses import dataclass
@@ -66,6 +67,11 @@ class VelocityPlannerConfig:
     """Use the policy's mean action (evaluation); False samples."""
     torch_threads: int = 1
     """torch intra-op threads set at load (0: leave torch's setting)."""
+    speed_from_robot: bool = False
+    """Scale the speed action and the observed speed to the scenario robot's ``max_speed``
+    [m/s] instead of the checkpoint's training ``max_speed``: the paper's speed-robustness
+    test, a policy trained at 0.2 m/s driven under a 0.4-0.8 m/s limit
+    (``static16@max_speed=0.8``). Off, a 0.2 m/s policy never commands more than 0.2 m/s."""
 
 
 @dataclass
@@ -193,7 +199,11 @@ class VelocityPolicyPlanner(Planner):
         return files_digest([folder / "model.zip", folder / "env_config.json"])
 
     def _reset(self, ctx: PlannerContext) -> None:
-        self._hist = FrameHistory(self.policy.env_config, SensorConfig(), ctx.robot)
+        ec = self.policy.env_config
+        if self.config.speed_from_robot:
+            ec = dataclasses.replace(ec, max_speed=ctx.robot.max_speed)
+        self._env_config = ec
+        self._hist = FrameHistory(ec, SensorConfig(), ctx.robot)
         self._first = True
 
     def _plan(self, obs: Observation) -> PlanResult:
@@ -209,7 +219,7 @@ class VelocityPolicyPlanner(Planner):
         x = hist.reset(obs) if self._first else hist.push(obs)
         self._first = False
         act, _ = self.policy.model.predict(x, deterministic=self.config.deterministic)
-        ec = self.policy.env_config
+        ec = self._env_config
         v, d = action_to_command(act, ec.max_speed, ec.max_steer)
         return PlanResult(PlanStatus.OK, CommandPlan(v, d), {"action": np.asarray(act)})
 

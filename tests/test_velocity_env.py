@@ -354,7 +354,11 @@ def test_shipped_training_configs_load_and_are_consistent() -> None:
     from navkit.learned.velocity_train import check_init_source
 
     shipped = Path(__file__).resolve().parents[1] / "learned" / "checkpoints"
-    for algo, name in (("ppo", "speed02_from_ppo"), ("psd", "speed02_from_psd")):
+    for algo, name in (
+        ("ppo", "speed02_from_ppo"),
+        ("psd", "speed02_from_psd"),
+        ("sac", "speed02_from_sac"),
+    ):
         cfg = load_config(name, algo)
         assert cfg.env.max_speed == 0.2
         assert check_init_source(cfg, shipped / algo)["env"]["max_speed"] == 0.6
