@@ -14,7 +14,8 @@ Experiments (each a paired manifest run through the harness, cached in SQLite st
 * Table II: delta-theta on static24, dyn4x4, agents8 (the same episodes as Table I).
 * Speed robustness: SUCC and CUR of each learned method's 0.2 m/s model tested with the
   robot's maximum speed at 0.2, 0.4, 0.6, 0.8 m/s (scenario variants
-  ``family@max_speed=v``, same scenes at every speed), static16 and agents8.
+  ``family@max_speed=v``, same scenes at every speed; the policies' outputs scale to the
+  tested maximum, planner option ``speed_from_robot``), static16 and agents8.
 * Table III: PathRL vs TEB on long routes, collisions counted and the run continued
   (``stop_on_collision=False``): SUCC, NCOLL, TIME.
 * Tables IV and V, ablations: path- vs sensor-based frames (dyn4x4); with and without
@@ -934,7 +935,10 @@ def build_reports(
                     "",
                     "Models trained at 0.2 m/s, tested with the robot's maximum speed raised "
                     f"({', '.join(f'{v:g}' for v in cfg.speeds)} m/s) on the same scenes; "
-                    f"{speed_eps} episodes per point.",
+                    f"{speed_eps} episodes per point. Each policy's outputs scale to the "
+                    "tested maximum (planner option `speed_from_robot`: the velocity policies' "
+                    "speed action and observed speed, PathRL's path speed), as the paper's "
+                    "test; before session 7 they kept their 0.2 m/s and every curve was flat.",
                     "",
                     "![speed robustness](speed_robustness.png)",
                     "",
