@@ -679,3 +679,32 @@ def test_a_new_checkpoint_is_a_new_configuration(tmp_path: Path) -> None:
         assert st.drop_other_configs("p", "f", a.config_hash) == 0
         assert st.drop_other_configs("p", "f", b.config_hash) == 3
         assert st.done_episodes("p", "f") == set() and len(st.done_episodes("q", "f")) == 3
+
+
+def test_speed_sweep_drives_each_point_at_its_speed(tmp_path: Path) -> None:
+    """Each point of the speed figure is run at its own maximum speed (until session 7 every
+    0.2 m/s policy kept its training speed and the curves were flat)."""
+    import dataclasses
+
+    from navkit.evaluation import reports as rp
+
+    t1 = rp.default_tables()[0]
+    cfg = rp.ReportConfig(
+        episodes=1,
+        speed_episodes=1,
+        tables=(dataclasses.replace(t1, methods={"PathRL": "straight"}, scenarios=("empty",)),),
+        speed_models={"PathRL": rp.SPEED_MODELS["PathRL"]},
+        speed_scenarios=("empty",),
+        speeds=(0.2, 0.4),
+        trajectory_seeds=1,
+        gallery_max=1,
+    )
+    rp.build_reports(cfg, tmp_path / "out", tmp_path / "cache", workers=0, progress=False)
+    with EpisodeStore(tmp_path / "cache" / "main.sqlite", readonly=True) as st:
+        time_at = {
+            r["scenario"]: r["metrics"]["time"]
+            for r in st.iter_rows()
+            if r["planner"] == rp.SPEED_MODELS["PathRL"] and r["outcome"] == "success"
+        }
+    slow, fast = time_at["empty@max_speed=0.2"], time_at["empty@max_speed=0.4"]
+    assert fast < 0.6 * slow  # twice the speed on the same scene: about half the time

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import pytest
 from navkit.evaluation.manifest import resolve_variant
+
 from navkit.planning import CommandPlan, PathPlan, PlannerContext
 from navkit.registry import make_planner
 from navkit.sim import Simulation
