@@ -164,6 +164,9 @@ def main() -> None:
     )
     p.add_argument("--only-ppo", action="store_true", help="skip the env, SAC and planner parts")
     a = p.parse_args()
+    from navkit.learned.allocator import keep_freed_memory
+
+    keep_freed_memory()  # as the training processes do (navkit.learned.allocator)
     steps = 500 if a.quick else 2000
     if not a.only_ppo:
         print(f"env steps/s, static16 (1 process):      {_stats(bench_env(a.reps, steps, False))}")
