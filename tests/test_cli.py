@@ -1,6 +1,7 @@
 """CLI: one clear line and exit 2 on bad input; run prints metrics and plots."""
 
 import os
+from pathlib import Path
 
 import pytest
 
@@ -30,6 +31,9 @@ def test_run_empty_reaches_goal_and_plots(tmp_path, capsys):
     assert out.stat().st_size > 1000
 
 
+_PPO_CHECKPOINT = Path(__file__).resolve().parents[1] / "learned" / "checkpoints" / "ppo"
+
+
 @pytest.mark.parametrize(
     ("argv", "needle"),
     [
@@ -40,7 +44,10 @@ def test_run_empty_reaches_goal_and_plots(tmp_path, capsys):
         ),
         (["run", "--planner", "straight", "--scenario", "nowhere"], "unknown family"),
         (["run", "--planner", "straight:foo=1", "--scenario", "empty"], "unknown key"),
-        (["train", "sac", "--init-from", "somewhere"], "not sac"),
+        (
+            ["train", "sac", "--init-from", str(_PPO_CHECKPOINT), "--out", "never-written"],
+            "'ppo' policy; sac can start from sac",
+        ),
         (
             ["train", "psd", "--init-from", "nowhere", "--out", "never-written"],
             "nowhere is not a checkpoint folder",

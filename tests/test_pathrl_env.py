@@ -614,8 +614,22 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
     }
     (stage,) = ft["curriculum"]["stages"]
     assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
+    # the session-7 continuation: the fine-tune's config with one stage weighted to the static
+    # families and a 50-min wall limit, nothing else
+    st = to_mapping(load_config("relative_la45_static"))
+    assert st["env"] == ft["env"] and st["sac"] == ft["sac"]
+    assert st["run"] == {**ft["run"], "max_wall_time": 3000.0}
+    (stage,) = st["curriculum"]["stages"]
+    assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
+    assert stage["weights"] == [0.35, 0.35, 0.15, 0.05, 0.10]
     names = {p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("velocity")}
-    assert names == set(expected) | {"default", "sd", "quick", "relative_la45"}
+    assert names == set(expected) | {
+        "default",
+        "sd",
+        "quick",
+        "relative_la45",
+        "relative_la45_static",
+    }
 
 
 def test_init_from_refuses_missing_or_incompatible_runs(tmp_path: Path) -> None:
