@@ -123,6 +123,10 @@ def bench_grad(variant: str, batch: int, steps: int, malloc: str = "keep") -> No
         if variant.endswith("bf16")
         else contextlib.nullcontext()
     )
+    thresholds = {  # glibc (mmap, trim) thresholds [bytes] of each mode
+        "keep": (allocator.MMAP_THRESHOLD_BYTES, allocator.TRIM_THRESHOLD_BYTES),
+        "default": (allocator.GLIBC_DEFAULT_BYTES, allocator.GLIBC_DEFAULT_BYTES),
+    }
     modes = ["keep", "default"] if malloc == "ab" else [malloc]
     times: dict[str, list[float]] = {m: [] for m in modes}
     block = 25 if malloc == "ab" else steps + 10
@@ -131,11 +135,7 @@ def bench_grad(variant: str, batch: int, steps: int, malloc: str = "keep") -> No
         while sum(len(t) for t in times.values()) < steps * len(modes):
             mode = modes[(i // block) % len(modes)]
             if i % block == 0:
-                keep = mode == "keep"
-                allocator.set_malloc_thresholds(
-                    allocator.MMAP_THRESHOLD_BYTES if keep else allocator.GLIBC_DEFAULT_BYTES,
-                    allocator.TRIM_THRESHOLD_BYTES if keep else allocator.GLIBC_DEFAULT_BYTES,
-                )
+                allocator.set_malloc_thresholds(*thresholds[mode])
             t0 = time.perf_counter()
             model.train(gradient_steps=1, batch_size=batch)
             if i % block >= 3 and i >= 10 and len(times[mode]) < steps:

@@ -6,9 +6,10 @@ gradients. glibc serves every allocation above its mmap threshold (128 KiB at st
 only as freed blocks teach it) with a fresh ``mmap`` and returns it with ``munmap`` on free,
 so each step page-faults its multi-megabyte buffers in again, and the kernel zeroes every
 page. Raising the mmap threshold and the trim threshold keeps those blocks in the heap,
-where the next step reuses them warm: on this 2-core machine, with two training runs beside
-it, the PathRL learner's gradient step took a median 27 ms instead of 39-43 ms (alternating
-blocks of 25 steps in one process, benchmarks/bench_pathrl.py ``--malloc``).
+where the next step reuses them warm: on this 2-core machine the PathRL learner's gradient
+step (batch 64, 1 thread) took a median 20.0 ms instead of 24.7 ms with nothing else running,
+and 27 ms instead of 39-43 ms with two training runs beside it (alternating blocks of 25 steps
+in one process, benchmarks/bench_pathrl.py ``--malloc ab``).
 
 Hand-written because no chosen library sets this: PyTorch leaves CPU allocation to the C
 library, and the usual alternative (preloading jemalloc or tcmalloc) needs a system package
@@ -31,8 +32,6 @@ MMAP_THRESHOLD_BYTES = 256 * 1024 * 1024
 gigabyte arrays stay mapped, so they are still zero-filled lazily)."""
 TRIM_THRESHOLD_BYTES = 1024 * 1024 * 1024
 """Up to 1 GiB of freed heap stays with the process instead of going back to the system."""
-
-
 GLIBC_DEFAULT_BYTES = 128 * 1024
 """glibc's initial mmap and trim thresholds (benchmarks compare against them)."""
 

@@ -186,6 +186,8 @@ class VelocityPolicyPlanner(Planner):
         self.policy = load_policy(
             self.algo, cfg.checkpoint or None, torch_threads=cfg.torch_threads
         )
+        self._env_config = self.policy.env_config
+        """The env config actions and observations are scaled with (``_reset`` sets it)."""
         self._hist: FrameHistory | None = None
         self._first = True
         self._n = SensorConfig().costmap_size
