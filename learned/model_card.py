@@ -18,15 +18,21 @@ from pathlib import Path
 
 
 def evaluate(
-    checkpoint: str, families: list[str], episodes: int, first_seed: int = 0, speed: float = 0.0
+    checkpoint: str,
+    families: list[str],
+    episodes: int,
+    first_seed: int = 0,
+    speed: float = 0.0,
+    options: dict[str, str] | None = None,
 ) -> dict[str, dict[str, float]]:
     """Per family: SUCC, CUR, LEN, TIME, delta_theta, collision, timeout, latency (the card's
-    keys; CUR and delta_theta average over all episodes, see :func:`navkit.heldout.summarise`)."""
+    keys; CUR and delta_theta average over all episodes, see :func:`navkit.heldout.summarise`).
+    ``options``: further ``pathrl`` planner options (e.g. ``{"shield": "true"}``)."""
     from navkit.learned.pathrl_planner import PathRLPlanner
 
     from navkit import heldout
 
-    planner = PathRLPlanner(checkpoint=checkpoint, speed=speed)
+    planner = PathRLPlanner(checkpoint=checkpoint, speed=speed, **(options or {}))
     res = heldout.evaluate(planner, families, episodes, first_seed, planner_id="pathrl")
     return {
         fam: {
@@ -179,6 +185,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--episodes", type=int, default=200)
     p.add_argument("--first-seed", type=int, default=0)
     p.add_argument("--speed", type=float, default=0.0)
+    p.add_argument(
+        "--options",
+        default="",
+        help="further pathrl planner options, as in a planner spec: shield=true,shield_margin=0.1",
+    )
     p.add_argument("--out", default=None)
     p.add_argument(
         "--results",
@@ -200,7 +211,10 @@ def main(argv: list[str] | None = None) -> int:
                 p.error(f"--results: no file {f}")
             res.update(json.loads(Path(f).read_text()))
     else:
-        res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed)
+        from navkit.registry import parse_spec
+
+        _, options = parse_spec(f"pathrl:{a.options}" if a.options else "pathrl")
+        res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed, options)
     print(table(res))
     if a.out:
         Path(a.out).write_text(json.dumps(res, indent=1))

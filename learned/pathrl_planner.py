@@ -37,7 +37,7 @@ from navkit.learned.pathrl_env import (
     observation_space,
 )
 
-from navkit.config import ConfigError, NavkitError, from_mapping
+from navkit.config import ConfigError, NavkitError, from_mapping, require
 from navkit.geometry import FloatArray
 from navkit.planning import Observation, PathPlan, Planner, PlannerContext, PlanResult, PlanStatus
 from navkit.robot import footprint_box
@@ -64,6 +64,22 @@ class PathRLPlannerConfig:
     (``static16@max_speed=0.8``)."""
     safety_distance: float = -1.0
     """Replan when the footprint clearance drops below this [m]; < 0 = as in training."""
+    shield: bool = False
+    """Outside the paper: check each path against the observed obstacles before driving it
+    and replace one that comes within ``shield_margin`` by the critic's best clear candidate
+    (:mod:`navkit.learned.shield`). Tables must name it."""
+    shield_margin: float = 0.1
+    """Footprint clearance [m] a shielded path must keep (the training safety distance)."""
+    shield_horizon: float = 0.3
+    """Length [m] of the end-curvature arc checked beyond the path's end."""
+    shield_samples: int = 64
+    """Candidates drawn from the policy's Gaussian when the shield steps in (plus 27 grid
+    actions)."""
+
+    def __post_init__(self) -> None:
+        require(self.shield_margin >= 0, "shield_margin", "must be >= 0 [m]")
+        require(self.shield_horizon >= 0, "shield_horizon", "must be >= 0 [m]")
+        require(self.shield_samples >= 0, "shield_samples", "must be >= 0")
 
 
 def resolve_checkpoint(spec: str) -> Path:
@@ -211,6 +227,9 @@ class PathRLPlanner(Planner):
             self.speed = ctx.robot.max_speed
         self.planned_paths = []
         self.actions = []
+        self.shield_events: list[tuple[float, str]] = []
+        """(time [s], ``replaced`` | ``none_clear``) of every path the shield changed."""
+        self._rng = np.random.default_rng(ctx.seed)
 
     def _push_initial(self, obs: Observation) -> None:
         f = self._frame(obs)
@@ -225,7 +244,10 @@ class PathRLPlanner(Planner):
         elif self._last_sensor_time != obs.time:
             self._frames.append(self._frame(obs))
         self._last_sensor_time = obs.time
-        a = self.act(self._policy_obs())
+        policy_obs = self._policy_obs()
+        a = self.act(policy_obs)
+        if self.config.shield:
+            a = self._shielded(obs, policy_obs, a)
         ctrl = self.env_config.control_points(a, obs.state.delta, self._robot)
         st = obs.state
         poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]))
@@ -235,6 +257,90 @@ class PathRLPlanner(Planner):
         return PlanResult(PlanStatus.OK, plan, {"action": a.tolist()})
 
     _last_sensor_time: float = -math.inf
+
+    # -- shield (outside the paper; navkit.learned.shield) --------------------------------
+    def _checked_poses(self, a: FloatArray, obs: Observation) -> FloatArray:
+        """The path of action ``a`` and its end-curvature continuation (``shield_horizon``)
+        as world poses (N, 3)."""
+        from navkit.learned import shield
+
+        st = obs.state
+        ctrl = self.env_config.control_points(a, st.delta, self._robot)
+        poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]), samples=16)
+        h = self.config.shield_horizon
+        if h <= 0:
+            return poses
+        kappa = 0.0
+        if self.env_config.path_extension == "arc":
+            _, db, ddb = bezier.evaluate(ctrl, np.array([1.0]))
+            cross = db[0, 0] * ddb[0, 1] - db[0, 1] * ddb[0, 0]
+            kappa = float(cross / max(math.hypot(db[0, 0], db[0, 1]), 1e-12) ** 3)
+        ext = shield.arc_extension(poses[-1], kappa, h, max(2, math.ceil(h / 0.05)))
+        return np.concatenate([poses, ext])
+
+    def path_clearance(self, poses: FloatArray, obs: Observation) -> float:
+        """Smallest footprint clearance [m] over ``poses`` (N, 3) to the observed obstacles,
+        walls and agents (agents held at their observed positions)."""
+        from navkit._kernels import boxes_clearance, disc_clearances
+
+        r = self._robot
+        off = r.center_offset
+        boxes = np.empty((len(poses), 5))
+        boxes[:, 0] = poses[:, 0] + off * np.cos(poses[:, 2]) - obs.bounds[0]
+        boxes[:, 1] = poses[:, 1] + off * np.sin(poses[:, 2]) - obs.bounds[1]
+        boxes[:, 2] = r.length
+        boxes[:, 3] = r.width
+        boxes[:, 4] = poses[:, 2]
+        x0, y0, x1, y1 = obs.bounds
+        circ = obs.circles.copy()
+        rects = obs.rects.copy()
+        if len(circ):
+            circ[:, :2] -= (x0, y0)
+        if len(rects):
+            rects[:, :2] -= (x0, y0)
+        c = float(np.min(boxes_clearance(boxes, circ, rects, x1 - x0, y1 - y0, self._walls)))
+        ag = obs.agents
+        if len(ag.radii):
+            pos = ag.positions - np.array([x0, y0])
+            for b in boxes:
+                c = min(c, float(np.min(disc_clearances(b, pos, ag.radii))))
+        return c
+
+    def _shielded(
+        self, obs: Observation, policy_obs: dict[str, np.ndarray], a: FloatArray
+    ) -> FloatArray:
+        """``a`` if its checked path keeps ``shield_margin``; else the best clear candidate
+        by the critic (see :mod:`navkit.learned.shield`)."""
+        import torch
+        from navkit.learned import shield
+        from navkit.learned.sac import SharedEncoderSAC
+
+        margin = self.config.shield_margin
+        if self.path_clearance(self._checked_poses(a, obs), obs) >= margin:
+            return a
+        with torch.no_grad():
+            t = {k: torch.as_tensor(v[None]) for k, v in policy_obs.items()}
+            mean, log_std, _ = self.actor.get_action_dist_params(t)
+            cands = np.concatenate(
+                [
+                    a[None].astype(np.float32),
+                    shield.sample_actions(
+                        mean[0].numpy().astype(float),
+                        log_std[0].numpy().astype(float),
+                        self.config.shield_samples,
+                        self._rng,
+                    ),
+                    shield.grid_actions(),
+                ]
+            )
+            critic: Any = self.model.critic
+            feats = critic.extract_features(t, critic.features_extractor)
+            q = SharedEncoderSAC._q(critic, feats.expand(len(cands), -1), torch.as_tensor(cands))
+            q_min = q.min(dim=1).values.numpy()
+        clear = np.array([self.path_clearance(self._checked_poses(c, obs), obs) for c in cands])
+        i = shield.choose(q_min, clear, margin)
+        self.shield_events.append((obs.time, "replaced" if clear[i] >= margin else "none_clear"))
+        return np.asarray(cands[i], dtype=float)
 
     def wants_replan(self, obs: Observation) -> bool:
         """Safety interruption: True when the footprint is within ``safety_distance`` of an

@@ -78,6 +78,9 @@ class SACParams:
     gamma: float = 0.99
     tau: float = 0.005
     ent_coef: str = "auto"
+    n_steps: int = 1
+    """Rewards summed per critic target (n-step returns, :mod:`navkit.learned.replay`);
+    1: SB3's one-step target."""
     shared_encoder: bool = True
     """Use :class:`navkit.learned.sac.SharedEncoderSAC` (else SB3's SAC)."""
 
@@ -139,6 +142,7 @@ class VelocityTrainConfig:
         require(self.vec_env in ("subproc", "dummy"), "vec_env", "must be subproc or dummy")
         require(self.torch_threads >= 1, "torch_threads", "must be >= 1")
         require(self.update_threads >= 0, "update_threads", "must be >= 0")
+        require(self.sac.n_steps >= 1, "sac.n_steps", "must be >= 1")
         require(
             self.eval_every >= 0 and self.checkpoint_every >= 0,
             "eval_every",
@@ -289,6 +293,14 @@ def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | Non
 
     s = cfg.sac
     cls = SharedEncoderSAC if s.shared_encoder else SAC
+    nstep: dict[str, Any] = {}
+    if s.n_steps > 1:
+        from navkit.learned.replay import DictNStepReplayBuffer
+
+        nstep = {
+            "replay_buffer_class": DictNStepReplayBuffer,
+            "replay_buffer_kwargs": {"n_steps": s.n_steps, "gamma": s.gamma},
+        }
     return cls(
         "MultiInputPolicy",
         env,
@@ -302,6 +314,7 @@ def build_model(cfg: VelocityTrainConfig, env: Any, seed: int, tb_dir: str | Non
         tau=s.tau,
         ent_coef=s.ent_coef,
         policy_kwargs=_policy_kwargs(cfg, share=s.shared_encoder),
+        **nstep,
         tensorboard_log=tb_dir,
         seed=seed,
         device="cpu",

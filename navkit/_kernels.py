@@ -236,3 +236,19 @@ def disc_clearances(
         )
         out[m] = max(q - radii[m], 0.0)
     return out
+
+
+@njit(cache=True)
+def boxes_clearance(
+    boxes: FloatArray,
+    circles: FloatArray,
+    rects: FloatArray,
+    width: float,
+    height: float,
+    walls: bool,
+) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`box_clearance` of each oriented box of ``boxes`` (N, 5): (N,) [m]."""
+    out = np.empty(boxes.shape[0])
+    for i in range(boxes.shape[0]):
+        out[i] = box_clearance(boxes[i], circles, rects, width, height, walls)
+    return out

@@ -1,0 +1,76 @@
+"""A path shield for the ``pathrl`` planner (an option outside the paper's method).
+
+PathRL's remaining static failures (docs/NOTES.md, seventh session) are paths the policy
+plans into obstacles it can see: the footprint's clearance along the planned poses reaches 0
+from a start 0.16-0.36 m clear, one to three options before the crash, while the follower
+tracks the paths to within 5 mm. The shield checks each path before the follower gets it:
+
+1. The policy's (deterministic) path, continued beyond its end along the arc of its end
+   curvature for ``horizon`` [m] (what the follower drives toward when the next path comes
+   late, and a proxy for "not pointed into a wall at the hand-over"), is kept if the
+   footprint stays at least ``margin`` [m] from every observed obstacle, wall and agent along
+   it (agents at their observed positions).
+2. Otherwise candidate actions are scored: ``samples`` draws from the policy's own squashed
+   Gaussian (seeded per episode, so an episode is reproducible) plus the 3x3x3 grid of the
+   action cube's corners, edge midpoints and centre. Among the candidates whose extended path
+   stays ``margin`` clear, the one the critic values most (the smaller of SAC's two Q heads)
+   is chosen; if none is clear, the one with the largest clearance.
+
+This is the classical "safety shield" of safe RL (Alshiekh et al. 2018) with the critic as
+the fallback ranking. Tables must name it (``pathrl:shield=true``): it changes the method, and
+the policy alone is what the paper's PathRL rows measure.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+
+from navkit.geometry import FloatArray
+
+GRID_LEVELS = (-1.0, 0.0, 1.0)
+"""Per-dimension levels of the fixed candidate grid (27 actions)."""
+
+
+def grid_actions() -> FloatArray:
+    """The 3x3x3 candidate grid over [-1, 1]^3, (27, 3)."""
+    return np.array(list(itertools.product(GRID_LEVELS, repeat=3)), dtype=np.float32)
+
+
+def sample_actions(
+    mean: FloatArray, log_std: FloatArray, n: int, rng: np.random.Generator
+) -> FloatArray:
+    """``n`` draws ``tanh(mean + exp(log_std) * eps)`` of SAC's squashed Gaussian, (n, 3);
+    ``mean`` and ``log_std`` are the actor's pre-squash parameters (3,)."""
+    eps = rng.standard_normal((n, len(mean)))
+    return np.tanh(mean[None, :] + np.exp(log_std)[None, :] * eps).astype(np.float32)
+
+
+def arc_extension(end_pose: FloatArray, kappa: float, length: float, n: int) -> FloatArray:
+    """``n`` poses (n, 3) [m, m, rad] at arc lengths ``length * i / n``, i = 1..n, along the
+    circle of curvature ``kappa`` [1/m] (straight for ``|kappa|`` below 1e-6) from
+    ``end_pose``."""
+    x, y, th = (float(v) for v in end_pose)
+    s = length * np.arange(1, n + 1) / n
+    out = np.empty((n, 3))
+    if abs(kappa) < 1e-6:
+        out[:, 0] = x + s * math.cos(th)
+        out[:, 1] = y + s * math.sin(th)
+        out[:, 2] = th
+        return out
+    ths = th + kappa * s
+    out[:, 0] = x + (np.sin(ths) - math.sin(th)) / kappa
+    out[:, 1] = y - (np.cos(ths) - math.cos(th)) / kappa
+    out[:, 2] = ths
+    return out
+
+
+def choose(q_values: FloatArray, clearances: FloatArray, margin: float) -> int:
+    """Index of the candidate to drive: the highest ``q_values`` among those with
+    ``clearances >= margin`` [m]; the largest clearance if none qualifies."""
+    ok = clearances >= margin
+    if ok.any():
+        return int(np.flatnonzero(ok)[np.argmax(q_values[ok])])
+    return int(np.argmax(clearances))
