@@ -197,6 +197,31 @@ def bench_env(n: int) -> None:
     print(f"planner decision (PathRLPlanner.act): median {med * 1e3:.3f} ms p95 {p95 * 1e3:.3f} ms")
 
 
+def bench_shield(episodes: int) -> None:
+    """Planning-call latency of ``pathrl`` with and without the path shield, on the same
+    static24 scenes (validation seeds 7000..): the shield's check runs every call, its
+    candidate scoring only when the policy's path is not clear."""
+    from navkit.learned.pathrl_planner import PathRLPlanner
+
+    from navkit.scenarios import make_scenario
+    from navkit.sim import run_episode
+
+    for shielded in (False, True):
+        planner = PathRLPlanner(shield=shielded)
+        lat: list[float] = []
+        events = 0
+        for seed in range(7000, 7000 + episodes):
+            ep = run_episode(make_scenario("static24", seed), planner, seed=seed)[0]
+            lat += ep.plan_latencies
+            events += len(planner.shield_events)
+        med, p95 = _stats(lat)
+        print(
+            f"pathrl planning call, shield={shielded}: median {med * 1e3:.3f} ms "
+            f"p95 {p95 * 1e3:.3f} ms max {max(lat) * 1e3:.2f} ms over {len(lat)} calls "
+            f"({events} replaced by the shield)"
+        )
+
+
 def main() -> None:
     p = argparse.ArgumentParser()
     p.add_argument("--threads", type=int, default=2)
@@ -212,6 +237,7 @@ def main() -> None:
     )
     p.add_argument("--env", action="store_true")
     p.add_argument("--env-steps", type=int, default=500)
+    p.add_argument("--shield-episodes", type=int, default=30)
     p.add_argument(
         "--malloc",
         choices=("keep", "default", "ab"),
@@ -228,6 +254,7 @@ def main() -> None:
     if a.env:
         torch.set_num_threads(1)
         bench_env(a.env_steps)
+        bench_shield(a.shield_episodes)
 
 
 if __name__ == "__main__":

@@ -104,12 +104,12 @@ def bench_ppo(
     return rates, upd_per_sample
 
 
-def bench_sac(reps: int, n_grad: int) -> list[float]:
+def bench_sac(reps: int, n_grad: int, config: str | None = None) -> list[float]:
     from navkit.learned.velocity_env import VelocityEnv
     from navkit.learned.velocity_train import build_model, load_config
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    cfg = load_config(None, "sac")
+    cfg = load_config(config, "sac")
     cfg = dataclasses.replace(
         cfg, n_envs=1, sac=dataclasses.replace(cfg.sac, buffer_size=3000, learning_starts=0)
     )
@@ -162,6 +162,12 @@ def main() -> None:
         default=0,
         help="also time PPO with this many update threads",
     )
+    p.add_argument(
+        "--sac-configs",
+        default=",nstep",
+        help="SAC configs to time, comma-separated ('' = velocity_sac.yaml); default: the "
+        "default and the n-step config",
+    )
     p.add_argument("--only-ppo", action="store_true", help="skip the env, SAC and planner parts")
     a = p.parse_args()
     from navkit.learned.allocator import keep_freed_memory
@@ -187,11 +193,16 @@ def main() -> None:
             )
     if a.only_ppo:
         return
-    sac = bench_sac(a.reps, 20 if a.quick else 50)
     from navkit.learned.velocity_train import load_config
 
-    b = load_config(None, "sac").sac.batch_size
-    print(f"SAC gradient steps/s (batch {b}):       {_stats(sac)}")
+    for name in a.sac_configs.split(","):
+        conf = name or None
+        sac = bench_sac(a.reps, 20 if a.quick else 50, conf)
+        s = load_config(conf, "sac").sac
+        print(
+            f"SAC gradient steps/s ({name or 'default'} config, batch {s.batch_size}, "
+            f"{s.n_steps}-step returns): {_stats(sac)}"
+        )
     lat = bench_planner(200)
     print(f"load average during the run: {os.getloadavg()}")
     print(

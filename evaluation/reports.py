@@ -20,6 +20,9 @@ Experiments (each a paired manifest run through the harness, cached in SQLite st
   (``stop_on_collision=False``): SUCC, NCOLL, TIME.
 * Tables IV and V, ablations: path- vs sensor-based frames (dyn4x4); with and without
   the straightness reward (static24, dyn4x4).
+* Tables VI and VII, ours: PathRL's Bézier action maps and followers (static16, static24,
+  dyn4x4); the default policy with and without the host-side path shield, beside TEB
+  (static16, static24, dyn4x4, agents8).
 * Trajectory figures: every method on the same first seeds of each Table I scenario.
 * Failure gallery: failed episodes replayed deterministically to PNG, grouped by cause
   (at most ``--gallery-max`` per cause x planner x scenario; ``failures.csv`` lists all).
@@ -119,6 +122,15 @@ static24 in the scene mix; the sixth, the shipped default, continues the fifth's
 env steps with static16 and static24 at 0.35 each of the mix. Each row runs with its own
 follower (``preferred_follower``: the fourth with the 0.75 m look-ahead chosen for it on
 validation seeds)."""
+
+#: Ours, not the paper's method: the default policy with the host-side path shield
+#: (navkit.learned.shield), beside the policy alone and TEB (a classical planner that checks
+#: its own trajectories against the same obstacles).
+SHIELD: dict[str, str] = {
+    "PathRL (policy alone)": "pathrl",
+    "PathRL + path shield": "pathrl:shield=true",
+    "TEB": "teb",
+}
 
 SCEN_LABELS = {
     "static16": "Static (16 obstacles)",
@@ -332,6 +344,21 @@ def default_tables() -> tuple[TableSpec, ...]:
             "look-ahead (instead of 0.45 m at 0.6 m/s), with a steering-change penalty of 40 per "
             "rad and static24 in the scenes; the fourth runs here with that look-ahead too, "
             "chosen for it on validation seeds. All trained here (see their model cards).",
+        ),
+        TableSpec(
+            "table7",
+            "Table VII (ours, not in the paper): a host-side path shield",
+            SHIELD,
+            ("static16", "static24", "dyn4x4", "agents8"),
+            ("SUCC", "CUR", "LEN", "TIME", "dtheta"),
+            {},
+            note="The shield checks each path the policy outputs, continued 0.6 m along its "
+            "end curvature, against the observed obstacles, walls and agents; a path whose "
+            "footprint comes within 0.1 m is replaced by the candidate (64 draws from the "
+            "policy's Gaussian and a 27-action grid) the critic values most among those that "
+            "stay clear. It is not the paper's method: the PathRL rows of Tables I-II are the "
+            "policy alone. Settings chosen on validation seeds 7000-7099 (docs/NOTES.md, "
+            "eighth session).",
         ),
     )
 

@@ -70,7 +70,7 @@ class PathRLPlannerConfig:
     (:mod:`navkit.learned.shield`). Tables must name it."""
     shield_margin: float = 0.1
     """Footprint clearance [m] a shielded path must keep (the training safety distance)."""
-    shield_horizon: float = 0.3
+    shield_horizon: float = 0.6
     """Length [m] of the end-curvature arc checked beyond the path's end."""
     shield_samples: int = 64
     """Candidates drawn from the policy's Gaussian when the shield steps in (plus 27 grid
