@@ -207,6 +207,35 @@ def world_poses(ctrl: FloatArray, pose: FloatArray, samples: int = 41) -> FloatA
     return out
 
 
+def world_poses_batch(ctrls: FloatArray, pose: FloatArray, samples: int = 16) -> FloatArray:
+    """:func:`world_poses` of ``K`` paths at once: control points ``(K, 4, 2)`` -> poses
+    ``(K, samples, 3)`` (one Bernstein matrix product instead of K evaluations)."""
+    t = np.linspace(0.0, 1.0, samples)[:, None]
+    u = 1.0 - t
+    basis = np.concatenate([u**3, 3 * u**2 * t, 3 * u * t**2, t**3], axis=1)  # (S, 4)
+    dbasis = np.concatenate(
+        [-3 * u**2, 3 * u**2 - 6 * u * t, 6 * u * t - 3 * t**2, 3 * t**2], axis=1
+    )
+    b = np.einsum("sj,kjd->ksd", basis, ctrls)
+    db = np.einsum("sj,kjd->ksd", dbasis, ctrls)
+    x, y, th = (float(v) for v in pose)
+    c, s = math.cos(th), math.sin(th)
+    out = np.empty((*b.shape[:2], 3))
+    out[..., 0] = x + c * b[..., 0] - s * b[..., 1]
+    out[..., 1] = y + s * b[..., 0] + c * b[..., 1]
+    out[..., 2] = th + np.arctan2(db[..., 1], db[..., 0])
+    return out
+
+
+def end_curvature(ctrls: FloatArray) -> FloatArray:
+    """Signed curvature [1/m] at ``t = 1`` of each path ``(K, 4, 2)`` -> ``(K,)`` (positive
+    turning left): ``B'(1) = 3 (p3 - p2)``, ``B''(1) = 6 (p3 - 2 p2 + p1)``."""
+    db = 3.0 * (ctrls[:, 3] - ctrls[:, 2])
+    ddb = 6.0 * (ctrls[:, 3] - 2.0 * ctrls[:, 2] + ctrls[:, 1])
+    cross = db[:, 0] * ddb[:, 1] - db[:, 1] * ddb[:, 0]
+    return np.asarray(cross / np.maximum(np.hypot(db[:, 0], db[:, 1]), 1e-12) ** 3)
+
+
 def max_curvature(
     action: FloatArray,
     h_max: float = H_MAX,

@@ -259,52 +259,54 @@ class PathRLPlanner(Planner):
     _last_sensor_time: float = -math.inf
 
     # -- shield (outside the paper; navkit.learned.shield) --------------------------------
-    def _checked_poses(self, a: FloatArray, obs: Observation) -> FloatArray:
-        """The path of action ``a`` and its end-curvature continuation (``shield_horizon``)
-        as world poses (N, 3)."""
+    def _checked_poses(self, actions: FloatArray, obs: Observation) -> FloatArray:
+        """The paths of ``actions`` (K, 3) and their end-curvature continuations
+        (``shield_horizon``) as world poses (K, N, 3)."""
         from navkit.learned import shield
 
         st = obs.state
-        ctrl = self.env_config.control_points(a, st.delta, self._robot)
-        poses = bezier.world_poses(ctrl, np.array([st.x, st.y, st.theta]), samples=16)
+        acts = np.atleast_2d(actions)
+        ctrls = np.stack([self.env_config.control_points(a, st.delta, self._robot) for a in acts])
+        poses = bezier.world_poses_batch(ctrls, np.array([st.x, st.y, st.theta]), samples=16)
         h = self.config.shield_horizon
         if h <= 0:
             return poses
-        kappa = 0.0
+        kappa = np.zeros(len(acts))
         if self.env_config.path_extension == "arc":
-            _, db, ddb = bezier.evaluate(ctrl, np.array([1.0]))
-            cross = db[0, 0] * ddb[0, 1] - db[0, 1] * ddb[0, 0]
-            kappa = float(cross / max(math.hypot(db[0, 0], db[0, 1]), 1e-12) ** 3)
-        ext = shield.arc_extension(poses[-1], kappa, h, max(2, math.ceil(h / 0.05)))
-        return np.concatenate([poses, ext])
+            kappa = bezier.end_curvature(ctrls)
+        ext = shield.arc_extensions(poses[:, -1], kappa, h, max(2, math.ceil(h / 0.05)))
+        return np.concatenate([poses, ext], axis=1)
 
-    def path_clearance(self, poses: FloatArray, obs: Observation) -> float:
-        """Smallest footprint clearance [m] over ``poses`` (N, 3) to the observed obstacles,
-        walls and agents (agents held at their observed positions)."""
+    def path_clearances(self, poses: FloatArray, obs: Observation) -> FloatArray:
+        """Smallest footprint clearance [m] along each path of ``poses`` (K, N, 3) to the
+        observed obstacles, walls and agents (agents held at their observed positions)."""
         from navkit._kernels import boxes_clearance, disc_clearances
 
         r = self._robot
-        off = r.center_offset
-        boxes = np.empty((len(poses), 5))
-        boxes[:, 0] = poses[:, 0] + off * np.cos(poses[:, 2]) - obs.bounds[0]
-        boxes[:, 1] = poses[:, 1] + off * np.sin(poses[:, 2]) - obs.bounds[1]
+        x0, y0, x1, y1 = obs.bounds
+        flat = poses.reshape(-1, 3)
+        boxes = np.empty((len(flat), 5))
+        boxes[:, 0] = flat[:, 0] + r.center_offset * np.cos(flat[:, 2]) - x0
+        boxes[:, 1] = flat[:, 1] + r.center_offset * np.sin(flat[:, 2]) - y0
         boxes[:, 2] = r.length
         boxes[:, 3] = r.width
-        boxes[:, 4] = poses[:, 2]
-        x0, y0, x1, y1 = obs.bounds
+        boxes[:, 4] = flat[:, 2]
         circ = obs.circles.copy()
         rects = obs.rects.copy()
         if len(circ):
             circ[:, :2] -= (x0, y0)
         if len(rects):
             rects[:, :2] -= (x0, y0)
-        c = float(np.min(boxes_clearance(boxes, circ, rects, x1 - x0, y1 - y0, self._walls)))
+        c = boxes_clearance(boxes, circ, rects, x1 - x0, y1 - y0, self._walls)
         ag = obs.agents
         if len(ag.radii):
             pos = ag.positions - np.array([x0, y0])
-            for b in boxes:
-                c = min(c, float(np.min(disc_clearances(b, pos, ag.radii))))
-        return c
+            c = np.minimum(c, [float(np.min(disc_clearances(b, pos, ag.radii))) for b in boxes])
+        return np.asarray(c).reshape(poses.shape[:2]).min(axis=1)
+
+    def path_clearance(self, poses: FloatArray, obs: Observation) -> float:
+        """:meth:`path_clearances` of one path (N, 3) [m]."""
+        return float(self.path_clearances(poses[None], obs)[0])
 
     def _shielded(
         self, obs: Observation, policy_obs: dict[str, np.ndarray], a: FloatArray
@@ -316,7 +318,7 @@ class PathRLPlanner(Planner):
         from navkit.learned.sac import SharedEncoderSAC
 
         margin = self.config.shield_margin
-        if self.path_clearance(self._checked_poses(a, obs), obs) >= margin:
+        if self.path_clearances(self._checked_poses(a, obs), obs)[0] >= margin:
             return a
         with torch.no_grad():
             t = {k: torch.as_tensor(v[None]) for k, v in policy_obs.items()}
@@ -337,7 +339,7 @@ class PathRLPlanner(Planner):
             feats = critic.extract_features(t, critic.features_extractor)
             q = SharedEncoderSAC._q(critic, feats.expand(len(cands), -1), torch.as_tensor(cands))
             q_min = q.min(dim=1).values.numpy()
-        clear = np.array([self.path_clearance(self._checked_poses(c, obs), obs) for c in cands])
+        clear = self.path_clearances(self._checked_poses(cands, obs), obs)
         i = shield.choose(q_min, clear, margin)
         self.shield_events.append((obs.time, "replaced" if clear[i] >= margin else "none_clear"))
         return np.asarray(cands[i], dtype=float)

@@ -24,7 +24,6 @@ the policy alone is what the paper's PathRL rows measure.
 from __future__ import annotations
 
 import itertools
-import math
 
 import numpy as np
 
@@ -52,18 +51,21 @@ def arc_extension(end_pose: FloatArray, kappa: float, length: float, n: int) -> 
     """``n`` poses (n, 3) [m, m, rad] at arc lengths ``length * i / n``, i = 1..n, along the
     circle of curvature ``kappa`` [1/m] (straight for ``|kappa|`` below 1e-6) from
     ``end_pose``."""
-    x, y, th = (float(v) for v in end_pose)
-    s = length * np.arange(1, n + 1) / n
-    out = np.empty((n, 3))
-    if abs(kappa) < 1e-6:
-        out[:, 0] = x + s * math.cos(th)
-        out[:, 1] = y + s * math.sin(th)
-        out[:, 2] = th
-        return out
-    ths = th + kappa * s
-    out[:, 0] = x + (np.sin(ths) - math.sin(th)) / kappa
-    out[:, 1] = y - (np.cos(ths) - math.cos(th)) / kappa
-    out[:, 2] = ths
+    return arc_extensions(np.asarray(end_pose)[None], np.array([kappa]), length, n)[0]
+
+
+def arc_extensions(end_poses: FloatArray, kappas: FloatArray, length: float, n: int) -> FloatArray:
+    """:func:`arc_extension` of K paths: end poses (K, 3), curvatures (K,) -> (K, n, 3)."""
+    x, y, th = (end_poses[:, i : i + 1] for i in range(3))
+    k = kappas[:, None]
+    s = length * np.arange(1, n + 1)[None, :] / n
+    straight = np.abs(k) < 1e-6
+    k_safe = np.where(straight, 1.0, k)
+    ths = th + k * s
+    out = np.empty((len(end_poses), n, 3))
+    out[..., 0] = np.where(straight, x + s * np.cos(th), x + (np.sin(ths) - np.sin(th)) / k_safe)
+    out[..., 1] = np.where(straight, y + s * np.sin(th), y - (np.cos(ths) - np.cos(th)) / k_safe)
+    out[..., 2] = ths
     return out
 
 

@@ -178,3 +178,17 @@ def test_steering_relative_map_starts_at_the_current_curvature(
     assert np.allclose(m[:, 1], -bezier.control_points(a, **rel)[:, 1])  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="kappa_now"):
         bezier.control_points(a, action_map="steering_relative", kappa_now=math.nan)
+
+
+def test_batched_world_poses_and_end_curvature_match_the_single_path_functions() -> None:
+    rng = np.random.default_rng(3)
+    ctrls = np.stack([bezier.control_points(rng.uniform(-1, 1, 3), 0.1) for _ in range(6)])
+    pose = np.array([2.0, -1.0, 0.7])
+    batch = bezier.world_poses_batch(ctrls, pose, samples=9)
+    for k, c in enumerate(ctrls):
+        assert np.allclose(batch[k], bezier.world_poses(c, pose, samples=9), atol=1e-12)
+    kappa = bezier.end_curvature(ctrls)
+    assert np.allclose(np.abs(kappa), [bezier.curvature(c, np.array([1.0]))[0] for c in ctrls])
+    # sign: a last control point to the left bends the end of the path counter-clockwise
+    left = bezier.control_points(np.array([0.0, 0.0, 1.0]), 0.1)[None]
+    assert bezier.end_curvature(left)[0] > 0

@@ -77,11 +77,11 @@ def test_shield_keeps_a_clear_path_and_replaces_one_into_an_obstacle() -> None:
         p.reset(PlannerContext(sc, sc.robot))
         obs = Simulation(sc).observe(0, costmap=True)
         a0 = p.act({})
-        before = p.path_clearance(p._checked_poses(a0, obs), obs)
+        before = p.path_clearance(p._checked_poses(a0, obs)[0], obs)
         res = p.plan(obs)
         assert res.plan is not None
         chosen = np.asarray(p.actions[-1])
-        after = p.path_clearance(p._checked_poses(chosen, obs), obs)
+        after = p.path_clearance(p._checked_poses(chosen, obs)[0], obs)
         if replaced:
             assert before < p.config.shield_margin  # the straight path hits the obstacle
             assert after >= p.config.shield_margin
