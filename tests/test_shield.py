@@ -111,3 +111,9 @@ def test_shield_options_are_checked() -> None:
         _planner(shield="true", shield_margin="-0.1")
     with pytest.raises(ConfigError, match="shield_samples"):
         _planner(shield_samples="-1")
+
+
+def test_shielded_planner_passes_the_contract_checker() -> None:
+    from navkit.check import check_planner
+
+    check_planner("pathrl:shield=true")
