@@ -72,6 +72,9 @@ class PathRLPlannerConfig:
     """Footprint clearance [m] a shielded path must keep (the training safety distance)."""
     shield_horizon: float = 0.6
     """Length [m] of the end-curvature arc checked beyond the path's end."""
+    shield_agents: bool = True
+    """Check paths against the moving agents too (held where they are seen); False: only
+    static obstacles and walls, leaving the agents to the policy."""
     shield_samples: int = 64
     """Candidates drawn from the policy's Gaussian when the shield steps in (plus 27 grid
     actions)."""
@@ -279,7 +282,7 @@ class PathRLPlanner(Planner):
 
     def path_clearances(self, poses: FloatArray, obs: Observation) -> FloatArray:
         """Smallest footprint clearance [m] along each path of ``poses`` (K, N, 3) to the
-        observed obstacles, walls and agents (agents held at their observed positions)."""
+        observed obstacles, walls and (``shield_agents``) agents held where they are seen."""
         from navkit._kernels import boxes_clearance, disc_clearances
 
         r = self._robot
@@ -299,7 +302,7 @@ class PathRLPlanner(Planner):
             rects[:, :2] -= (x0, y0)
         c = boxes_clearance(boxes, circ, rects, x1 - x0, y1 - y0, self._walls)
         ag = obs.agents
-        if len(ag.radii):
+        if self.config.shield_agents and len(ag.radii):
             pos = ag.positions - np.array([x0, y0])
             c = np.minimum(c, [float(np.min(disc_clearances(b, pos, ag.radii))) for b in boxes])
         return np.asarray(c).reshape(poses.shape[:2]).min(axis=1)
