@@ -117,3 +117,18 @@ def test_shielded_planner_passes_the_contract_checker() -> None:
     from navkit.check import check_planner
 
     check_planner("pathrl:shield=true")
+
+
+def test_shield_agents_option_decides_whether_agents_count() -> None:
+    from navkit.agents import AgentSpec
+
+    ped = AgentSpec(start=(1.9, 5.0), waypoints=((1.9, 5.0),), speed=0.0, radius=0.1)
+    sc = Scenario(robots=(RobotSpec((1.0, 5.0, 0.0), (8.0, 5.0, 0.0)),), agents=(ped,))
+    straight = np.zeros(3)
+    for agents, replaced in (("true", True), ("false", False)):
+        p = _planner(shield="true", shield_agents=agents)
+        p.act = lambda _obs: straight.copy()  # type: ignore[method-assign]
+        p.reset(PlannerContext(sc, sc.robot))
+        p.plan(Simulation(sc).observe(0, costmap=True))
+        assert bool(p.shield_events) is replaced
+        assert np.array_equal(p.actions[-1], straight) is not replaced
