@@ -72,9 +72,10 @@ class PathRLPlannerConfig:
     """Footprint clearance [m] a shielded path must keep (the training safety distance)."""
     shield_horizon: float = 0.6
     """Length [m] of the end-curvature arc checked beyond the path's end."""
-    shield_agents: bool = True
-    """Check paths against the moving agents too (held where they are seen); False: only
-    static obstacles and walls, leaving the agents to the policy."""
+    shield_agents: bool = False
+    """Check paths against the moving agents too (held where they are seen); False (the
+    default, chosen on validation seeds: 8-robot success 0.560 against 0.441): only static
+    obstacles and walls, leaving the agents to the policy."""
     shield_samples: int = 64
     """Candidates drawn from the policy's Gaussian when the shield steps in (plus 27 grid
     actions)."""
