@@ -94,3 +94,32 @@ def test_one_step_matches_the_plain_dict_buffer() -> None:
 def test_rejects_bad_parameters() -> None:
     with pytest.raises(ValueError, match="n_steps"):
         _buffer(0)
+
+
+def test_sac_n_steps_config_trains_on_n_step_targets() -> None:
+    """``sac.n_steps`` > 1 gives the SAC model the n-step buffer, and its update uses the
+    buffer's discounts (a gradient step runs on a filled buffer)."""
+    import dataclasses
+
+    from navkit.learned import velocity_train as vt
+
+    base = vt.load_config("quick", "sac")
+    cfg = dataclasses.replace(
+        base,
+        n_envs=1,
+        vec_env="dummy",
+        sac=dataclasses.replace(base.sac, n_steps=4, learning_starts=50, buffer_size=500),
+    )
+    env = vt.make_vec_env(cfg, 0)
+    model = vt.build_model(cfg, env, 0, None)
+    assert isinstance(model.replay_buffer, DictNStepReplayBuffer)
+    assert model.replay_buffer.n_steps == 4 and model.replay_buffer.gamma == cfg.sac.gamma
+    model.learn(120)
+    sample = model.replay_buffer.sample(16)
+    assert sample.discounts is not None
+    # each discount is gamma^k for a window of k = 1..4 steps
+    k = np.log(sample.discounts.numpy()) / np.log(cfg.sac.gamma)
+    assert np.allclose(k, np.round(k), atol=1e-4) and (1 <= k.min()) and (k.max() <= 4 + 1e-6)
+    env.close()
+    with pytest.raises(Exception, match="n_steps"):
+        vt.VelocityTrainConfig.from_mapping({"algo": "sac", "sac": {"n_steps": 0}})
