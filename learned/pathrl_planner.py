@@ -44,6 +44,8 @@ from navkit.robot import footprint_box
 from navkit.sensing import SensorConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
+PATH_SAMPLES = 16
+"""Poses per Bézier path in the shield's footprint check (every 2.7 cm of a 0.4 m path)."""
 DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "pathrl_default.zip"
 
 
@@ -76,6 +78,9 @@ class PathRLPlannerConfig:
     """Check paths against the moving agents too (held where they are seen); False (the
     default, chosen on validation seeds: 8-robot success 0.560 against 0.441): only static
     obstacles and walls, leaving the agents to the policy."""
+    shield_depth: int = 1
+    """1: check each path (and its continuation); 2: also require a clear path (among the 27
+    grid actions) from its end pose with the steering it ends with (a two-step look-ahead)."""
     shield_samples: int = 64
     """Candidates drawn from the policy's Gaussian when the shield steps in (plus 27 grid
     actions)."""
@@ -84,6 +89,7 @@ class PathRLPlannerConfig:
         require(self.shield_margin >= 0, "shield_margin", "must be >= 0 [m]")
         require(self.shield_horizon >= 0, "shield_horizon", "must be >= 0 [m]")
         require(self.shield_samples >= 0, "shield_samples", "must be >= 0")
+        require(self.shield_depth in (1, 2), "shield_depth", "must be 1 or 2")
 
 
 def resolve_checkpoint(spec: str) -> Path:
@@ -232,7 +238,8 @@ class PathRLPlanner(Planner):
         self.planned_paths = []
         self.actions = []
         self.shield_events: list[tuple[float, str]] = []
-        """(time [s], ``replaced`` | ``none_clear``) of every path the shield changed."""
+        """(time [s], ``replaced`` | ``no_escape`` | ``none_clear``) of every path the shield
+        changed (``no_escape``: depth 2 found clear paths but none with a clear next one)."""
         self._rng = np.random.default_rng(ctx.seed)
 
     def _push_initial(self, obs: Observation) -> None:
@@ -263,23 +270,54 @@ class PathRLPlanner(Planner):
     _last_sensor_time: float = -math.inf
 
     # -- shield (outside the paper; navkit.learned.shield) --------------------------------
-    def _checked_poses(self, actions: FloatArray, obs: Observation) -> FloatArray:
+    def _checked_poses(
+        self,
+        actions: FloatArray,
+        obs: Observation,
+        start: tuple[FloatArray, float] | None = None,
+    ) -> FloatArray:
         """The paths of ``actions`` (K, 3) and their end-curvature continuations
-        (``shield_horizon``) as world poses (K, N, 3)."""
+        (``shield_horizon``) as world poses (K, N, 3), from the robot's observed pose and
+        steering or from ``start`` = (pose (3,), front-wheel angle [rad])."""
+        poses, _ = self._checked_paths(actions, obs, start)
+        return poses
+
+    def _checked_paths(
+        self,
+        actions: FloatArray,
+        obs: Observation,
+        start: tuple[FloatArray, float] | None = None,
+    ) -> tuple[FloatArray, FloatArray]:
+        """:meth:`_checked_poses` and the control points (K, 4, 2) of each path."""
         from navkit.learned import shield
 
         st = obs.state
+        pose, delta = start if start is not None else (np.array([st.x, st.y, st.theta]), st.delta)
         acts = np.atleast_2d(actions)
-        ctrls = np.stack([self.env_config.control_points(a, st.delta, self._robot) for a in acts])
-        poses = bezier.world_poses_batch(ctrls, np.array([st.x, st.y, st.theta]), samples=16)
+        ctrls = np.stack([self.env_config.control_points(a, delta, self._robot) for a in acts])
+        poses = bezier.world_poses_batch(ctrls, pose, samples=PATH_SAMPLES)
         h = self.config.shield_horizon
         if h <= 0:
-            return poses
+            return poses, ctrls
         kappa = np.zeros(len(acts))
         if self.env_config.path_extension == "arc":
             kappa = bezier.end_curvature(ctrls)
         ext = shield.arc_extensions(poses[:, -1], kappa, h, max(2, math.ceil(h / 0.05)))
-        return np.concatenate([poses, ext], axis=1)
+        return np.concatenate([poses, ext], axis=1), ctrls
+
+    def _has_escape(self, poses: FloatArray, ctrl: FloatArray, obs: Observation) -> bool:
+        """Depth 2: a grid action's path from this path's end (its pose, and the front-wheel
+        angle of its end curvature) keeps ``shield_margin``."""
+        from navkit.learned import shield
+
+        r = self._robot
+        kappa = float(bezier.end_curvature(ctrl[None])[0])
+        delta = float(np.clip(math.atan(kappa * r.wheelbase), -r.max_steer, r.max_steer))
+        end = poses[PATH_SAMPLES - 1]
+        clear = self.path_clearances(
+            self._checked_poses(shield.grid_actions(), obs, (end, delta)), obs
+        )
+        return bool(clear.max() >= self.config.shield_margin)
 
     def path_clearances(self, poses: FloatArray, obs: Observation) -> FloatArray:
         """Smallest footprint clearance [m] along each path of ``poses`` (K, N, 3) to the
@@ -322,7 +360,11 @@ class PathRLPlanner(Planner):
         from navkit.learned.sac import SharedEncoderSAC
 
         margin = self.config.shield_margin
-        if self.path_clearances(self._checked_poses(a, obs), obs)[0] >= margin:
+        deep = self.config.shield_depth == 2
+        poses0, ctrl0 = self._checked_paths(a, obs)
+        if self.path_clearances(poses0, obs)[0] >= margin and (
+            not deep or self._has_escape(poses0[0], ctrl0[0], obs)
+        ):
             return a
         with torch.no_grad():
             t = {k: torch.as_tensor(v[None]) for k, v in policy_obs.items()}
@@ -343,9 +385,17 @@ class PathRLPlanner(Planner):
             feats = critic.extract_features(t, critic.features_extractor)
             q = SharedEncoderSAC._q(critic, feats.expand(len(cands), -1), torch.as_tensor(cands))
             q_min = q.min(dim=1).values.numpy()
-        clear = self.path_clearances(self._checked_poses(cands, obs), obs)
+        poses, ctrls = self._checked_paths(cands, obs)
+        clear = self.path_clearances(poses, obs)
+        if deep:
+            # the clear candidates in the critic's order; the first with an escape wins
+            for j in np.flatnonzero(clear >= margin)[np.argsort(-q_min[clear >= margin])]:
+                if self._has_escape(poses[j], ctrls[j], obs):
+                    self.shield_events.append((obs.time, "replaced"))
+                    return np.asarray(cands[j], dtype=float)
         i = shield.choose(q_min, clear, margin)
-        self.shield_events.append((obs.time, "replaced" if clear[i] >= margin else "none_clear"))
+        kind = "none_clear" if clear[i] < margin else "no_escape" if deep else "replaced"
+        self.shield_events.append((obs.time, kind))
         return np.asarray(cands[i], dtype=float)
 
     def wants_replan(self, obs: Observation) -> bool:

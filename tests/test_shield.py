@@ -111,6 +111,8 @@ def test_shield_options_are_checked() -> None:
         _planner(shield="true", shield_margin="-0.1")
     with pytest.raises(ConfigError, match="shield_samples"):
         _planner(shield_samples="-1")
+    with pytest.raises(ConfigError, match="shield_depth"):
+        _planner(shield_depth="3")
 
 
 def test_shielded_planner_passes_the_contract_checker() -> None:
@@ -132,3 +134,27 @@ def test_shield_agents_option_decides_whether_agents_count() -> None:
         p.plan(Simulation(sc).observe(0, costmap=True))
         assert bool(p.shield_events) is replaced
         assert np.array_equal(p.actions[-1], straight) is not replaced
+
+
+def test_depth_two_sees_a_dead_end_that_depth_one_drives_into() -> None:
+    """A 0.5 m-wide corridor closed 0.2 m beyond the straight path's checked end: each path
+    is clear on its own, but no path from its end is (too narrow to turn)."""
+    r = _ahead(None).robot
+    wall = 2.0 + r.center_offset + 0.5 * r.length + 0.2  # straight path + 0.6 m horizon, + 0.2
+    length = wall - 0.3
+    rects = (
+        (wall + 0.25, 5.0, 0.5, 2.0, 0.0),
+        (0.3 + length / 2, 5.5, length, 0.5, 0.0),
+        (0.3 + length / 2, 4.5, length, 0.5, 0.0),
+    )
+    sc = Scenario(robots=(RobotSpec((1.0, 5.0, 0.0), (8.0, 5.0, 0.0)),), rects=rects)
+    events = {}
+    for depth in ("1", "2"):
+        p = _planner(shield="true", shield_depth=depth)
+        p.act = lambda _obs: np.zeros(3)  # type: ignore[method-assign]
+        p.reset(PlannerContext(sc, sc.robot))
+        obs = Simulation(sc).observe(0, costmap=True)
+        assert p.clearance(obs) == pytest.approx(0.15, abs=1e-9)  # 0.25 m each side
+        p.plan(obs)
+        events[depth] = [kind for _, kind in p.shield_events]
+    assert events == {"1": [], "2": ["no_escape"]}
