@@ -126,6 +126,20 @@ def write_metadata(
     return p
 
 
+def _obstacles_from_corner(obs: Observation) -> tuple[FloatArray, FloatArray, float, float]:
+    """Observed circles and rects shifted so the arena's lower-left corner is the origin, and
+    the arena's width and height [m]: the frame of the clearance kernels, whose walls are
+    ``[0, w] x [0, h]``."""
+    x0, y0, x1, y1 = obs.bounds
+    circ = obs.circles.copy()
+    rects = obs.rects.copy()
+    if len(circ):
+        circ[:, :2] -= (x0, y0)
+    if len(rects):
+        rects[:, :2] -= (x0, y0)
+    return circ, rects, x1 - x0, y1 - y0
+
+
 def _shapes(space: Any) -> dict[str, list[int]] | list[int]:
     if hasattr(space, "spaces"):
         return {k: list(s.shape) for k, s in space.spaces.items()}
@@ -325,7 +339,7 @@ class PathRLPlanner(Planner):
         from navkit._kernels import boxes_clearance, disc_clearances
 
         r = self._robot
-        x0, y0, x1, y1 = obs.bounds
+        x0, y0 = obs.bounds[0], obs.bounds[1]
         flat = poses.reshape(-1, 3)
         boxes = np.empty((len(flat), 5))
         boxes[:, 0] = flat[:, 0] + r.center_offset * np.cos(flat[:, 2]) - x0
@@ -333,13 +347,8 @@ class PathRLPlanner(Planner):
         boxes[:, 2] = r.length
         boxes[:, 3] = r.width
         boxes[:, 4] = flat[:, 2]
-        circ = obs.circles.copy()
-        rects = obs.rects.copy()
-        if len(circ):
-            circ[:, :2] -= (x0, y0)
-        if len(rects):
-            rects[:, :2] -= (x0, y0)
-        c = boxes_clearance(boxes, circ, rects, x1 - x0, y1 - y0, self._walls)
+        circ, rects, w, h = _obstacles_from_corner(obs)
+        c = boxes_clearance(boxes, circ, rects, w, h, self._walls)
         ag = obs.agents
         if self.config.shield_agents and len(ag.radii):
             pos = ag.positions - np.array([x0, y0])
@@ -412,18 +421,10 @@ class PathRLPlanner(Planner):
 
         st = obs.state
         box = footprint_box(self._robot, st.x, st.y, st.theta)
-        x0, y0, x1, y1 = obs.bounds
-        # box_clearance's walls are [0, w] x [0, h]; shift into that frame.
         shifted = box.copy()
-        shifted[0] -= x0
-        shifted[1] -= y0
-        circ = obs.circles.copy()
-        rects = obs.rects.copy()
-        if len(circ):
-            circ[:, :2] -= (x0, y0)
-        if len(rects):
-            rects[:, :2] -= (x0, y0)
-        c = float(box_clearance(shifted, circ, rects, x1 - x0, y1 - y0, self._walls))
+        shifted[:2] -= obs.bounds[:2]
+        circ, rects, w, h = _obstacles_from_corner(obs)
+        c = float(box_clearance(shifted, circ, rects, w, h, self._walls))
         ag = obs.agents
         if len(ag.radii):
             c = min(c, float(np.min(disc_clearances(box, ag.positions, ag.radii))))
