@@ -353,12 +353,12 @@ def default_tables() -> tuple[TableSpec, ...]:
             ("SUCC", "CUR", "LEN", "TIME", "dtheta"),
             {},
             note="The shield checks each path the policy outputs, continued 0.6 m along its "
-            "end curvature, against the observed obstacles, walls and agents; a path whose "
+            "end curvature, against the observed static obstacles and walls (moving agents "
+            "are left to the policy: `shield_agents=false`); a path whose "
             "footprint comes within 0.1 m is replaced by the candidate (64 draws from the "
             "policy's Gaussian and a 27-action grid) the critic values most among those that "
             "stay clear. It is not the paper's method: the PathRL rows of Tables I-II are the "
-            "policy alone. Settings chosen on validation seeds 7000-7099 (docs/NOTES.md, "
-            "eighth session).",
+            "policy alone. Settings chosen on validation seeds (docs/NOTES.md, eighth session).",
         ),
     )
 

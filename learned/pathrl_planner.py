@@ -40,7 +40,7 @@ from navkit.learned.pathrl_env import (
 from navkit.config import ConfigError, NavkitError, from_mapping, require
 from navkit.geometry import FloatArray
 from navkit.planning import Observation, PathPlan, Planner, PlannerContext, PlanResult, PlanStatus
-from navkit.robot import footprint_box
+from navkit.robot import footprint_box, footprint_boxes
 from navkit.sensing import SensorConfig
 
 CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
@@ -338,15 +338,9 @@ class PathRLPlanner(Planner):
         observed obstacles, walls and (``shield_agents``) agents held where they are seen."""
         from navkit._kernels import boxes_clearance, disc_clearances
 
-        r = self._robot
         x0, y0 = obs.bounds[0], obs.bounds[1]
-        flat = poses.reshape(-1, 3)
-        boxes = np.empty((len(flat), 5))
-        boxes[:, 0] = flat[:, 0] + r.center_offset * np.cos(flat[:, 2]) - x0
-        boxes[:, 1] = flat[:, 1] + r.center_offset * np.sin(flat[:, 2]) - y0
-        boxes[:, 2] = r.length
-        boxes[:, 3] = r.width
-        boxes[:, 4] = flat[:, 2]
+        boxes = footprint_boxes(self._robot, poses.reshape(-1, 3))
+        boxes[:, :2] -= (x0, y0)
         circ, rects, w, h = _obstacles_from_corner(obs)
         c = boxes_clearance(boxes, circ, rects, w, h, self._walls)
         ag = obs.agents

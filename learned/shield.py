@@ -8,8 +8,9 @@ tracks the paths to within 5 mm. The shield checks each path before the follower
 1. The policy's (deterministic) path, continued beyond its end along the arc of its end
    curvature for ``horizon`` [m] (what the follower drives toward when the next path comes
    late, and a proxy for "not pointed into a wall at the hand-over"), is kept if the
-   footprint stays at least ``margin`` [m] from every observed obstacle, wall and agent along
-   it (agents at their observed positions).
+   footprint stays at least ``margin`` [m] from every observed static obstacle and wall along
+   it (and, with ``shield_agents``, from the moving agents held where they are seen; off by
+   default: among other robots that check made success worse, docs/NOTES.md).
 2. Otherwise candidate actions are scored: ``samples`` draws from the policy's own squashed
    Gaussian (seeded per episode, so an episode is reproducible) plus the 3x3x3 grid of the
    action cube's corners, edge midpoints and centre. Among the candidates whose extended path
@@ -33,9 +34,13 @@ GRID_LEVELS = (-1.0, 0.0, 1.0)
 """Per-dimension levels of the fixed candidate grid (27 actions)."""
 
 
+_GRID: FloatArray = np.array(list(itertools.product(GRID_LEVELS, repeat=3)), dtype=np.float32)
+_GRID.flags.writeable = False
+
+
 def grid_actions() -> FloatArray:
-    """The 3x3x3 candidate grid over [-1, 1]^3, (27, 3)."""
-    return np.array(list(itertools.product(GRID_LEVELS, repeat=3)), dtype=np.float32)
+    """The 3x3x3 candidate grid over [-1, 1]^3, (27, 3) (one read-only array)."""
+    return _GRID
 
 
 def sample_actions(
@@ -47,15 +52,11 @@ def sample_actions(
     return np.tanh(mean[None, :] + np.exp(log_std)[None, :] * eps).astype(np.float32)
 
 
-def arc_extension(end_pose: FloatArray, kappa: float, length: float, n: int) -> FloatArray:
-    """``n`` poses (n, 3) [m, m, rad] at arc lengths ``length * i / n``, i = 1..n, along the
-    circle of curvature ``kappa`` [1/m] (straight for ``|kappa|`` below 1e-6) from
-    ``end_pose``."""
-    return arc_extensions(np.asarray(end_pose)[None], np.array([kappa]), length, n)[0]
-
-
 def arc_extensions(end_poses: FloatArray, kappas: FloatArray, length: float, n: int) -> FloatArray:
-    """:func:`arc_extension` of K paths: end poses (K, 3), curvatures (K,) -> (K, n, 3)."""
+    """Poses (K, n, 3) [m, m, rad] at arc lengths ``length * i / n``, i = 1..n, beyond each
+    of K path ends (end poses (K, 3)) along the circle of its curvature ``kappas`` (K,) [1/m]
+    (straight below 1e-6): the follower's ``arc`` extension
+    (:meth:`navkit.paths.PathTracker.extended_point`), for many paths at once."""
     x, y, th = (end_poses[:, i : i + 1] for i in range(3))
     k = kappas[:, None]
     s = length * np.arange(1, n + 1)[None, :] / n

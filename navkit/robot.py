@@ -127,6 +127,18 @@ def footprint_box(config: RobotConfig, x: float, y: float, theta: float) -> Floa
     )
 
 
+def footprint_boxes(config: RobotConfig, poses: FloatArray) -> FloatArray:
+    """:func:`footprint_box` of each pose of ``poses`` (N, 3) [m, m, rad]: (N, 5)."""
+    off = config.center_offset
+    out = np.empty((len(poses), 5))
+    out[:, 0] = poses[:, 0] + off * np.cos(poses[:, 2])
+    out[:, 1] = poses[:, 1] + off * np.sin(poses[:, 2])
+    out[:, 2] = config.length
+    out[:, 3] = config.width
+    out[:, 4] = poses[:, 2]
+    return out
+
+
 def apply_limits(
     config: RobotConfig, state: RobotState, v_cmd: float, delta_cmd: float
 ) -> tuple[float, float]:

@@ -78,3 +78,13 @@ def test_config_rejects_unknown_and_bad_values():
     with pytest.raises(ConfigError, match=r"robot\.max_speed"):
         from_mapping(RobotConfig, {"max_speed": "fast"}, "robot")
     assert from_mapping(RobotConfig, {"max_speed": 0.2}, "robot").max_speed == 0.2
+
+
+def test_footprint_boxes_match_footprint_box_pose_by_pose() -> None:
+    from navkit.robot import footprint_box, footprint_boxes
+
+    cfg = RobotConfig()
+    poses = np.array([[1.0, 2.0, 0.0], [0.5, -1.0, 1.2], [3.0, 3.0, -2.5]])
+    boxes = footprint_boxes(cfg, poses)
+    for pose, box in zip(poses, boxes, strict=True):
+        assert np.allclose(box, footprint_box(cfg, *pose), atol=1e-15)

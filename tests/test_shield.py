@@ -17,13 +17,13 @@ from navkit.sim import Simulation, run_episode
 def test_arc_extension_lies_on_its_circle_with_the_arc_heading() -> None:
     kappa, length = 2.0, 0.5
     pose = np.array([1.0, 2.0, 0.3])
-    ext = shield.arc_extension(pose, kappa, length, 10)
+    ext = shield.arc_extensions(pose[None], np.array([kappa]), length, 10)[0]
     # centre of the circle: left of the heading by 1/kappa
     cx, cy = 1.0 - math.sin(0.3) / kappa, 2.0 + math.cos(0.3) / kappa
     assert np.hypot(ext[:, 0] - cx, ext[:, 1] - cy) == pytest.approx(np.full(10, 1 / kappa))
     s = length * np.arange(1, 11) / 10
     assert ext[:, 2] == pytest.approx(0.3 + kappa * s)
-    straight = shield.arc_extension(pose, 0.0, length, 5)
+    straight = shield.arc_extensions(pose[None], np.array([0.0]), length, 5)[0]
     assert straight[-1, :2] == pytest.approx([1.0 + 0.5 * math.cos(0.3), 2.0 + 0.5 * math.sin(0.3)])
     assert straight[:, 2] == pytest.approx(np.full(5, 0.3))
 
