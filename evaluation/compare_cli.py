@@ -8,10 +8,23 @@
         [--executor local|ray [--address auto|HOST:6379|local]]
 
 Results go to ``DIR/episodes.sqlite`` as each episode finishes; the same command run again
-resumes (only missing episodes run). The table is printed and written to ``DIR/table.csv``,
-``.md`` and ``.tex``; paired tests against the reference planner (first planner unless
-``--reference``) to ``DIR/table_pairwise.csv`` and ``.md``. ``--executor ray`` runs the
-episodes on a Ray cluster (see ``docs/ray.md``).
+resumes: an episode is reused only if its scene (a scene file's content), planner and
+follower configuration, checkpoint and code are unchanged and it did not end in an error;
+the others run again and the summary says how many and why ("12 episodes rerun: scene file
+my_scene.yaml changed"). The table is printed and written to ``DIR/table.csv``, ``.md`` and
+``.tex``; paired tests against the reference planner (first planner unless ``--reference``)
+to ``DIR/table_pairwise.csv`` and ``.md`` (removed when the run has a single planner, so
+every file in ``DIR`` describes this run). ``--executor ray`` runs the episodes on a Ray
+cluster (see ``docs/ray.md``).
+
+Before the first episode every input is checked (each scene is built as ``navkit run``
+builds it, every planner and follower is made, ``--out`` must be a creatable folder whose
+store is not a folder); the first problem is one line, exit 2. ``--workers`` above the CPU
+cores this process may use is lowered to that count, with a note (episodes are CPU-bound and
+single-threaded: more processes only add memory). A store that cannot be written (read-only
+file or folder) is read: if every episode is stored its table is printed (and written where
+the folder allows), otherwise the command refuses with one line. Episodes that end in an
+error are not counted in the table; the command then says so and exits 1.
 
 ``--planners`` is a comma-separated list of planner specs; a spec's own options are also
 comma-separated (``teb:solver=ipopt,horizon=30``), so an item of the form ``key=value`` with
@@ -23,6 +36,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import importlib.util
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,13 +48,21 @@ from navkit.evaluation.harness import (
     Executor,
     HarnessSummary,
     PlannerRun,
+    WorkPlan,
     default_workers,
     episodes_per_second,
+    plan_work,
     run_harness,
 )
 from navkit.evaluation.manifest import Manifest, build_manifest
 from navkit.evaluation.provenance import collect_provenance
-from navkit.evaluation.store import EpisodeStore, StoreError
+from navkit.evaluation.store import (
+    ERROR_OUTCOME,
+    EpisodeStore,
+    RunKey,
+    StoreError,
+    StoreReadOnlyError,
+)
 from navkit.evaluation.tables import (
     build_table,
     format_pairwise,
@@ -50,6 +72,7 @@ from navkit.evaluation.tables import (
 )
 
 from navkit.config import ConfigError, NavkitError
+from navkit.io import OutputPathError, check_output_dir
 
 DEFAULT_SCENARIOS = "static16,static24,dyn4x4,ped6,agents8"
 RAY_MODULE = "navkit.evaluation.ray_executor"
@@ -135,10 +158,47 @@ class ComparePlan:
     reference: str
 
 
+def _store_readonly(out: Path) -> bool:
+    """Whether ``out`` holds a store this process cannot write (it is then only read)."""
+    store = out / STORE_NAME
+    return store.is_file() and not (os.access(store, os.W_OK) and os.access(out, os.W_OK | os.X_OK))
+
+
+def check_out(path: str) -> Path:
+    """``--out``: a folder that exists or can be created, whose store path is not a folder.
+    A folder holding a read-only store passes (its table can be printed)."""
+    out = Path(path)
+    if out.is_dir() and _store_readonly(out):
+        return out
+    check_output_dir(out, "--out", create=False)
+    store = out / STORE_NAME
+    if store.is_dir():
+        raise OutputPathError(f"--out {str(out)!r}: {str(store)!r} is a directory, not a store")
+    lock = store.with_name(store.name + ".lock")
+    if lock.is_dir():
+        raise OutputPathError(f"--out {str(out)!r}: {str(lock)!r} is a directory, not a file")
+    return out
+
+
+def _make(kind: str, spec: str, make: Any) -> Any:
+    """``make(spec)``, with any failure that is not already a NavkitError (a broken
+    checkpoint, a missing optional dependency) turned into one line naming the spec."""
+    try:
+        return make(spec)
+    except NavkitError:
+        raise
+    except Exception as e:
+        first = (str(e).strip().splitlines() or [""])[0]
+        raise ConfigError(
+            f"--{kind} {spec!r}: cannot be made ({type(e).__name__}: {first})"
+        ) from None
+
+
 def prepare(args: argparse.Namespace) -> ComparePlan:
     """Validate everything before any episode runs (unknown ids and options raise
-    :class:`NavkitError` subclasses naming the known ones)."""
-    from navkit.evaluation.manifest import resolve_variant
+    :class:`NavkitError` subclasses naming the known ones; scenes are built as ``navkit run``
+    builds them; the output folder is checked, not yet created)."""
+    from navkit.evaluation.manifest import validate_scenario
 
     from navkit.registry import follower_spec_for, make_follower, make_planner
 
@@ -150,23 +210,25 @@ def prepare(args: argparse.Namespace) -> ComparePlan:
         raise ConfigError(f"--resamples: must be >= 100, got {args.resamples}")
     if args.workers is not None and args.workers < 0:
         raise ConfigError(f"--workers: must be >= 0, got {args.workers}")
+    out = check_out(args.out)
     scenarios = _split_list(args.scenarios, "scenarios")
     manifest = build_manifest(scenarios, args.episodes, args.seed)
     for fam in scenarios:
         first = next(e for e in manifest if e.scenario == fam)
-        resolve_variant(fam, first.seed)
+        validate_scenario(fam, first.seed)
     if args.follower is not None:
-        make_follower(args.follower)  # an unknown follower or option fails before any planner
+        # an unknown follower or option fails before any planner
+        _make("follower", args.follower, make_follower)
     specs = [canonical_spec(s) for s in split_planner_list(args.planners)]
     if len(set(specs)) != len(specs):
         raise ConfigError(f"--planners: a planner is listed twice: {specs}")
     runs = []
     for spec in specs:
-        planner = make_planner(spec)
+        planner = _make("planners", spec, make_planner)
         follower = follower_spec_for(planner, args.follower)
         prov = collect_provenance(
             planner,
-            None if follower == "none" else make_follower(follower),
+            None if follower == "none" else _make("follower", follower, make_follower),
             extra_config={"stop_on_collision": True},
         )
         planner.close()
@@ -174,38 +236,43 @@ def prepare(args: argparse.Namespace) -> ComparePlan:
     reference = canonical_spec(args.reference) if args.reference else specs[0]
     if reference not in specs:
         raise ConfigError(f"--reference: {args.reference!r} is not one of --planners {specs}")
-    return ComparePlan(manifest, runs, Path(args.out), reference)
+    return ComparePlan(manifest, runs, out, reference)
 
 
-def check_store_consistency(store: EpisodeStore, runs: Sequence[PlannerRun]) -> None:
-    """Refuse to mix episodes made with another configuration or checkpoint into a table."""
-    for r in runs:
-        hashes = store.config_hashes(r.planner, r.follower)
-        other = {h: n for h, n in hashes.items() if h != r.provenance.config_hash}
-        if other:
-            raise StoreError(
-                f"store {store.path}: {sum(other.values())} stored episodes of {r.planner!r} "
-                f"were made with another configuration or checkpoint (config hash "
-                f"{sorted(other)}, now "
-                f"{r.provenance.config_hash}); use another --out or delete the store"
-            )
-
-
-def manifest_rows(store: EpisodeStore, plan: ComparePlan) -> list[dict[str, Any]]:
-    """Stored rows of this comparison's planners and manifest only."""
+def manifest_rows(
+    store: EpisodeStore, plan: ComparePlan, work: WorkPlan | None = None
+) -> list[dict[str, Any]]:
+    """Stored rows of this comparison's planners and manifest only; with ``work``, only rows
+    whose identity is the current one (so a table never shows a stale episode)."""
     keys = {(e.scenario, e.seed, e.episode) for e in plan.manifest}
     pf = {(r.planner, r.follower) for r in plan.runs}
-    return [
-        row
-        for row in store.iter_rows([r.planner for r in plan.runs])
-        if (row["planner"], row["follower"]) in pf
-        and (row["scenario"], row["seed"], row["episode"]) in keys
-    ]
+    current = None if work is None else {(k, i.identity) for k, i in work.identities.items()}
+    out = []
+    for row in store.iter_rows([r.planner for r in plan.runs]):
+        if (row["planner"], row["follower"]) not in pf:
+            continue
+        if (row["scenario"], row["seed"], row["episode"]) not in keys:
+            continue
+        if current is not None:
+            k = RunKey(
+                row["planner"], row["follower"], row["scenario"], row["seed"], row["episode"]
+            )
+            if (k, row["identity"]) not in current:
+                continue
+        out.append(row)
+    return out
 
 
-def report(store: EpisodeStore, plan: ComparePlan, args: argparse.Namespace) -> None:
-    """Print the table and the paired tests; write CSV/Markdown/LaTeX."""
-    rows = manifest_rows(store, plan)
+def report(
+    store: EpisodeStore,
+    plan: ComparePlan,
+    args: argparse.Namespace,
+    work: WorkPlan | None = None,
+    write: bool = True,
+) -> list[dict[str, Any]]:
+    """Print the table and the paired tests; write CSV/Markdown/LaTeX (``write``). Returns
+    the rows the table was built from."""
+    rows = manifest_rows(store, plan, work)
     scen, planners = list(plan.manifest.scenarios), [r.planner for r in plan.runs]
     table = build_table(
         rows,
@@ -230,26 +297,102 @@ def report(store: EpisodeStore, plan: ComparePlan, args: argparse.Namespace) -> 
         print()
         print(f"paired tests against {plan.reference} (shared seeds):")
         print(format_pairwise(pw))
-    written = write_outputs(table, pw, plan.out)
     print()
     print(
         "SUCC: Wilson interval; CUR, LEN, TIME, dtheta over successful episodes and NCOLL "
-        "over all, bootstrap (BCa) intervals of the mean; N counts robot-episodes."
+        "over all, bootstrap (BCa) intervals of the mean; N counts robot-episodes with a "
+        "result (episodes that ended in an error are not counted)."
     )
-    print("written: " + ", ".join(str(p) for p in written))
+    if write:
+        try:
+            written = write_outputs(table, pw, plan.out)
+        except OSError as e:
+            raise OutputPathError(
+                f"--out {str(plan.out)!r}: cannot write the tables ({e.strerror or e})"
+            ) from None
+        print("written: " + ", ".join(str(p) for p in written))
+    else:
+        print(f"not written: --out {plan.out} is read-only", file=sys.stderr)
+    return rows
 
 
-def _print_summary(s: HarnessSummary, workers: int, executor: str = "local") -> None:
+def _error_note(rows: Sequence[dict[str, Any]]) -> str | None:
+    """One line about the episodes that ended in an error (None: there are none)."""
+    errs = [r for r in rows if r["outcome"] == ERROR_OUTCOME]
+    if not errs:
+        return None
+    keys = {(r["planner"], r["scenario"], r["seed"], r["episode"]) for r in errs}
+    first = errs[0]
+    last = ((first["error"] or "").strip().splitlines() or ["(no message)"])[-1]
+    return (
+        f"navkit compare: {len(keys)} episode(s) ended in an error and are not counted in the "
+        f"table (first: {first['planner']} on {first['scenario']} seed {first['seed']}: "
+        f"{last}); the same command runs them again"
+    )
+
+
+def resolve_workers(requested: int | None, executor: str = "local") -> int:
+    """``--workers``: all cores when not given; above the cores this process may use, lowered
+    to them with a note on stderr (local executor; a Ray cluster has its own CPUs)."""
+    cores = default_workers()
+    if requested is None:
+        return cores
+    if executor == "local" and requested > cores:
+        print(
+            f"navkit compare: note: --workers {requested} is more than the {cores} CPU cores "
+            f"this process may use; episodes are CPU-bound, so at most {cores} workers run",
+            file=sys.stderr,
+        )
+        return cores
+    return requested
+
+
+def _print_summary(s: HarnessSummary, executor: str = "local") -> None:
     rate = episodes_per_second(s)
     per = ", ".join(f"{p} {v:.2f}" for p, v in rate.items())
-    where = "on the Ray cluster" if executor == "ray" else f"with {workers} worker(s)"
+    if executor == "ray":
+        where = " on the Ray cluster"
+    elif s.ran == 0:
+        where = ""
+    elif s.workers_used == 0:
+        where = " in this process"
+    else:
+        where = f" with {s.workers_used} worker(s)"
+    for why, n in sorted(s.reruns.items()):
+        print(f"{n} episodes rerun: {why}", file=sys.stderr)
     print(
         f"{s.ran} episodes run, {s.skipped} already in the store, {s.failed} failed"
         + (f", {s.worker_crashes} worker crashes" if s.worker_crashes else "")
-        + f"; {s.wall_s:.1f} s {where}"
+        + f"; {s.wall_s:.1f} s{where}"
         + (f"; episodes/s per worker: {per}" if per else ""),
         file=sys.stderr,
     )
+
+
+def _report_readonly(
+    plan: ComparePlan, args: argparse.Namespace, runner: EpisodeRunner | None
+) -> list[dict[str, Any]]:
+    """The table of a store this process cannot write; refused if episodes are missing."""
+    path = plan.out / STORE_NAME
+    with EpisodeStore(path, readonly=True) as store:
+        work = plan_work(plan.manifest, plan.runs, store, runner)
+        if work.todo:
+            reasons = work.reasons()
+            missing = len(work.todo) - sum(reasons.values())
+            why = [f"{n} {w}" for w, n in sorted(reasons.items())]
+            if missing:
+                why.insert(0, f"{missing} not stored")
+            raise StoreError(
+                f"store {path} is read-only and {len(work.todo)} of "
+                f"{len(work.todo) + work.done} episodes must run ({'; '.join(why)}); make it "
+                "writable or use another --out"
+            )
+        print(
+            f"navkit compare: store {path} is read-only; every episode is stored, "
+            "showing its table",
+            file=sys.stderr,
+        )
+        return report(store, plan, args, work, write=os.access(plan.out, os.W_OK | os.X_OK))
 
 
 def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -> int:
@@ -257,31 +400,45 @@ def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -
     try:
         plan = prepare(args)
         executor = executor_from_args(args)
-        workers = default_workers() if args.workers is None else args.workers
-        with EpisodeStore(plan.out / STORE_NAME) as store:
-            check_store_consistency(store, plan.runs)
-            summary = run_harness(
-                plan.manifest,
-                plan.runs,
-                store,
-                runner,
-                workers=workers,
-                progress=not args.no_progress,
-                desc="navkit compare",
-                executor=executor,
-            )
-            _print_summary(summary, workers, getattr(args, "executor", "local"))
-            if summary.interrupted:
-                print(
-                    "navkit: interrupted; finished episodes are stored, run the same "
-                    "command again to resume",
-                    file=sys.stderr,
-                )
-                return 130
-            report(store, plan, args)
+        kind = getattr(args, "executor", "local")
+        workers = resolve_workers(args.workers, kind)
+        if _store_readonly(plan.out):
+            rows = _report_readonly(plan, args, runner)
+        else:
+            check_output_dir(plan.out, "--out", create=True)
+            try:
+                store = EpisodeStore(plan.out / STORE_NAME)
+            except StoreReadOnlyError:
+                rows = _report_readonly(plan, args, runner)
+            else:
+                with store:
+                    summary = run_harness(
+                        plan.manifest,
+                        plan.runs,
+                        store,
+                        runner,
+                        workers=workers,
+                        progress=not args.no_progress,
+                        desc="navkit compare",
+                        executor=executor,
+                    )
+                    _print_summary(summary, kind)
+                    if summary.interrupted:
+                        print(
+                            "navkit: interrupted; finished episodes are stored, run the same "
+                            "command again to resume",
+                            file=sys.stderr,
+                        )
+                        return 130
+                    work = plan_work(plan.manifest, plan.runs, store, runner)
+                    rows = report(store, plan, args, work)
     except NavkitError as e:
         print(f"navkit: error: {e}", file=sys.stderr)
         return 2
+    note = _error_note(rows)
+    if note is not None:
+        print(note, file=sys.stderr)
+        return 1
     return 0
 
 
@@ -313,7 +470,8 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         "--workers",
         type=int,
         default=None,
-        help="worker processes (default: all cores; 0 = in this process)",
+        help="worker processes (default: all cores; 0 = in this process; more than the "
+        "cores is lowered to the cores, with a note)",
     )
     p.add_argument(
         "--out",

@@ -3,7 +3,10 @@
 Work unit: one :class:`~navkit.evaluation.store.RunKey` (planner, follower, scenario, seed,
 episode). The parent process
 
-1. skips every key already in the store (resume),
+1. skips every key already in the store with the same content identity and no error
+   (resume; :func:`plan_work`); a key stored with another identity (an edited scene file,
+   another planner configuration or checkpoint, changed code) or as an error is rerun and
+   its old rows are replaced, and the summary says why (``reruns``),
 2. hands the rest to a :class:`concurrent.futures.ProcessPoolExecutor` (``forkserver``
    start method where available, else ``spawn``; never ``fork``, which is unsafe with
    torch's and OpenMP's threads), keeping exactly ``workers`` episodes in flight so the
@@ -45,10 +48,12 @@ from navkit.evaluation.manifest import Manifest
 from navkit.evaluation.provenance import Provenance
 from navkit.evaluation.store import (
     ERROR_OUTCOME,
+    EpisodeIdentity,
     EpisodeResult,
     EpisodeStore,
     RobotResult,
     RunKey,
+    StoredEpisode,
 )
 
 from navkit.config import ConfigError
@@ -174,6 +179,10 @@ class HarnessSummary:
     interrupted: bool = False
     episode_wall_s: dict[str, list[float]] = field(default_factory=dict)
     """Planner -> wall time [s] of each episode it ran (for episodes/s per worker)."""
+    reruns: dict[str, int] = field(default_factory=dict)
+    """Why stored episodes were run again -> how many (e.g. ``"scene file a.yaml changed"``)."""
+    workers_used: int = 0
+    """Worker processes started by the local executor (0: in this process or none needed)."""
 
 
 def default_workers() -> int:
@@ -250,23 +259,91 @@ class _Progress:
             self.bar.close()
 
 
+@dataclass
+class WorkPlan:
+    """What :func:`plan_work` found: the keys to run, the keys reused, why others rerun."""
+
+    todo: list[tuple[RunKey, PlannerRun]]
+    """Keys to run, in manifest order with planners interleaved."""
+    done: int
+    """Keys whose stored episode is current (same identity, not an error)."""
+    identities: dict[RunKey, EpisodeIdentity]
+    """The current identity of every key of the manifest x planners."""
+    stale: dict[RunKey, str]
+    """Keys of ``todo`` that have stored rows (stale or error) -> why they rerun."""
+
+    def reasons(self) -> dict[str, int]:
+        out: dict[str, int] = {}
+        for why in self.stale.values():
+            out[why] = out.get(why, 0) + 1
+        return out
+
+
+def _scene_label(scenario: str) -> str:
+    from navkit.evaluation.manifest import scene_source
+
+    src = scene_source(scenario)
+    return f"scene file {src} changed" if src is not None else f"scene {scenario} changed"
+
+
+def rerun_reason(run: PlannerRun, scenario: str, old: StoredEpisode, new: EpisodeIdentity) -> str:
+    """Why the stored episode ``old`` is not the current one (``new``), in words."""
+    if old.identity is None:
+        return "stored before content identity (store schema 1)"
+    why = []
+    if old.scene_hash != new.scene_hash:
+        why.append(_scene_label(scenario))
+    if old.config_hash != new.config_hash:
+        why.append(f"{run.planner} configuration or checkpoint changed")
+    if old.code_hash != new.code_hash:
+        why.append(f"navkit code or dependencies running {run.planner} changed")
+    if why:
+        return "; ".join(why)
+    if old.error:
+        return "an earlier attempt ended in an error"
+    return "stored identity differs"  # pragma: no cover - the parts make the identity
+
+
+def plan_work(
+    manifest: Manifest,
+    runs: Sequence[PlannerRun],
+    store: EpisodeStore,
+    runner: EpisodeRunner | None = None,
+) -> WorkPlan:
+    """Compare every (manifest entry x planner) key with the store.
+
+    The scene hash comes from ``runner.scene_hash(scenario)`` where the runner has one, else
+    :func:`navkit.evaluation.manifest.scene_hash`; config and code hashes from each run's
+    provenance. A key is done when its stored identity equals the current one and none of
+    its rows is an error."""
+    from navkit.evaluation.manifest import scene_hash
+
+    hash_fn: Callable[[str], str] = getattr(runner, "scene_hash", None) or scene_hash
+    scene_hashes = {fam: hash_fn(fam) for fam in manifest.scenarios}
+    states = {(r.planner, r.follower): store.episode_states(r.planner, r.follower) for r in runs}
+    wp = WorkPlan([], 0, {}, {})
+    for entry in manifest:
+        for r in runs:
+            key = RunKey(r.planner, r.follower, entry.scenario, entry.seed, entry.episode)
+            ident = EpisodeIdentity.of(scene_hashes[entry.scenario], r.provenance)
+            wp.identities[key] = ident
+            old = states[(r.planner, r.follower)].get((entry.scenario, entry.seed, entry.episode))
+            if old is not None and not old.error and old.identity == ident.identity:
+                wp.done += 1
+                continue
+            wp.todo.append((key, r))
+            if old is not None:
+                wp.stale[key] = rerun_reason(r, entry.scenario, old, ident)
+    return wp
+
+
 def pending_keys(
     manifest: Manifest, runs: Sequence[PlannerRun], store: EpisodeStore
 ) -> tuple[list[tuple[RunKey, PlannerRun]], int]:
-    """Keys not yet stored, in manifest order with planners interleaved; and the count of
-    keys already stored."""
-    todo: list[tuple[RunKey, PlannerRun]] = []
-    done = 0
-    done_sets = {(r.planner, r.follower): store.done_episodes(r.planner, r.follower) for r in runs}
-    for entry in manifest:
-        for r in runs:
-            if (entry.scenario, entry.seed, entry.episode) in done_sets[(r.planner, r.follower)]:
-                done += 1
-            else:
-                todo.append(
-                    (RunKey(r.planner, r.follower, entry.scenario, entry.seed, entry.episode), r)
-                )
-    return todo, done
+    """Keys not yet stored as current results, in manifest order with planners interleaved;
+    and the count of keys already stored (see :func:`plan_work`)."""
+    wp = plan_work(manifest, runs, store)
+    return wp.todo, wp.done
 
 
 def run_harness(
@@ -298,10 +375,12 @@ def run_harness(
     if n_workers < 0:
         raise ConfigError(f"workers: must be >= 0, got {workers}")
     t0 = time.perf_counter()
-    todo, skipped = pending_keys(manifest, runs, store)
+    wp = plan_work(manifest, runs, store, runner)
+    todo, skipped = wp.todo, wp.done
     summary = HarnessSummary(
         total=len(todo) + skipped, skipped=skipped, ran=0, failed=0, wall_s=0.0
     )
+    summary.reruns = wp.reasons()
     bar = _Progress(progress, summary.total, skipped, desc)
 
     # The episode being recorded: if Ctrl-C lands after the store took it but before the
@@ -315,7 +394,7 @@ def run_harness(
 
     def record(res: EpisodeResult, run: PlannerRun) -> None:
         pending[:] = [(res, run)]
-        store.append(res, run.provenance)
+        store.append(res, run.provenance, wp.identities[res.key], replace=res.key in wp.stale)
         count(res, run)
         pending.clear()
         bar.update(summary.failed)
@@ -332,7 +411,8 @@ def run_harness(
         if pending:
             res, run = pending[0]
             k = res.key
-            if (k.scenario, k.seed, k.episode) in store.done_episodes(k.planner, k.follower):
+            st = store.episode_states(k.planner, k.follower).get((k.scenario, k.seed, k.episode))
+            if st is not None and st.identity == wp.identities[k].identity:
                 count(res, run)
     finally:
         bar.close()
@@ -371,7 +451,8 @@ class LocalExecutor:
                 "start method 'fork' is unsafe with torch/OpenMP threads; "
                 "use 'forkserver' or 'spawn'"
             )
-        _run_pool(todo, runner, max(1, min(workers, len(todo))), method, record, summary)
+        summary.workers_used = max(1, min(workers, len(todo)))
+        _run_pool(todo, runner, summary.workers_used, method, record, summary)
 
 
 def _run_isolated(runner: EpisodeRunner, key: RunKey, method: str) -> EpisodeResult:

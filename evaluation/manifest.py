@@ -12,15 +12,26 @@ spawn key ``(crc32(family), episode_index)``, so
   from the quick run is reused by the long one;
 * different families get unrelated seed streams (they are not the same layout with more
   obstacles).
+
+Scene identity (:func:`scene_hash`): what a stored episode's scene is made of. A YAML file is
+its bytes (an edited file is another scene, whatever its path); a generated family is its
+name and variant options (the seed is part of every episode's key, and the generator's code
+is part of the code version, :func:`navkit.evaluation.provenance.code_hash`).
+
+:func:`validate_scenario` checks a scenario name before any episode runs, the way
+``navkit run`` would meet the problem: the scene is resolved (strict YAML for a file) and its
+world built, agents included, so an unknown agent model is one line, not a stored error.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import re
 import zlib
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -76,6 +87,61 @@ def resolve_variant(name: str, seed: int) -> Any:
     return dataclasses.replace(
         sc, robot=robot, name=f"{sc.name}{VARIANT_SEP}{name.partition(VARIANT_SEP)[2]}"
     )
+
+
+def scene_source(name: str) -> Path | None:
+    """The YAML file behind scenario ``name`` (variant options ignored), or None for a
+    generated family or a name that is neither (a test runner's own scene)."""
+    from navkit.scenarios import FAMILIES
+
+    base, _ = split_variant(name)
+    if base in FAMILIES:
+        return None
+    p = Path(base)
+    if base.endswith((".yaml", ".yml")) or p.exists():
+        return p
+    return None
+
+
+def scene_hash(name: str) -> str:
+    """Content identity of scenario ``name`` (see the module docstring): 16 hex digits.
+
+    A scene file that cannot be read hashes as missing (the episode then fails, and its
+    error row is rerun once the file is back)."""
+    base, opts = split_variant(name)
+    src = scene_source(name)
+    h = hashlib.sha256()
+    if src is None:
+        h.update(b"name\0" + base.encode())
+    else:
+        try:
+            h.update(b"file\0" + src.read_bytes())
+        except OSError:
+            h.update(b"missing\0" + base.encode())
+    for k in sorted(opts):
+        h.update(f"\0{k}={opts[k]}".encode())
+    return h.hexdigest()[:16]
+
+
+def validate_scenario(name: str, seed: int) -> Any:
+    """Resolve ``name`` for ``seed`` and build its simulation (world and agents) as
+    ``navkit run`` does before the first step; return the :class:`~navkit.scenarios.Scenario`.
+
+    A file is read as strict YAML (duplicate keys and binary files refused). Every problem is
+    a :class:`~navkit.config.NavkitError` naming the scenario (one line)."""
+    from navkit.validate import check_scenario, load_scenario_strict
+
+    src = scene_source(name)
+    if src is not None:
+        load_scenario_strict(src)
+    try:
+        sc = resolve_variant(name, seed)
+    except ConfigError:
+        raise
+    except (TypeError, ValueError, OSError) as e:
+        raise ConfigError(f"scenario {name!r}: {type(e).__name__}: {e}") from None
+    check_scenario(sc, seed, where=f"scenario {name!r}")
+    return sc
 
 
 def episode_seed(base_seed: int, family: str, episode: int) -> int:

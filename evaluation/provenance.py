@@ -3,15 +3,38 @@
 Recorded with every episode so a number in a table can be traced to the code and settings
 that produced it: navkit version and git commit (with a dirty flag), Python and platform,
 versions of the numerical dependencies, the planner's resolved configuration and its hash,
-and the planner's checkpoint hash where it exposes one.
+the planner's checkpoint hash where it exposes one, and the *code hash* of the sources that
+run the episode (:func:`code_hash`).
+
+Code version: hash of the sources, not a version constant
+----------------------------------------------------------
+A stored episode is reused only while the code that produced it is unchanged. Two ways to
+say "unchanged" were possible: a version constant per planner and for the simulator, bumped
+by hand when behaviour changes, or a hash of the source files. A constant that someone forgets
+to bump silently reuses results of the old code (the stale-results failure this store exists
+to prevent), and nothing can test that it was bumped. A source hash cannot be forgotten; its
+cost is a rerun after a change that did not alter any number (a refactor), which is the safe
+direction. So the code version is :func:`code_hash`: the SHA-256 of the *syntax trees* of the
+navkit modules an episode of the planner and follower can execute, with docstrings removed,
+so comments, docstrings and formatting do not count, and of the installed versions of the
+numerical dependencies (:data:`TRACKED_DISTRIBUTIONS`). The modules are the static import
+closure of the planner's and follower's modules and of the simulator
+(:data:`CODE_ROOTS`): every ``import`` statement (function-level ones included) and every
+string naming a navkit module (the lazy ``"module:Class"`` tables of agent models) is
+followed. Not followed: :data:`CODE_EXCLUDED` (the registry, whose table names every planner:
+a new planner must not rerun the others; the command line; the evaluation package).
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
+import functools
 import hashlib
+import importlib.util
 import json
 import platform
+import re
 import subprocess
 import sys
 from importlib import metadata
@@ -35,10 +58,127 @@ TRACKED_DISTRIBUTIONS = (
 )
 
 
+CODE_ROOTS = ("navkit.sim", "navkit.metrics", "navkit.scenarios", "navkit.agents")
+"""Modules every episode runs, whatever the planner (the simulator, scenes, metrics)."""
+
+CODE_EXCLUDED = (
+    "navkit.registry",
+    "navkit.cli",
+    "navkit.train_cli",
+    "navkit.demo",
+    "navkit.check",
+    "navkit.render",
+    "navkit.evaluation",
+)
+"""Modules (and packages) not followed by :func:`code_hash`: they do not change an episode."""
+
+_MODULE_STRING = re.compile(r"^(navkit(?:\.[A-Za-z_]\w*)+)(?::[A-Za-z_][\w.]*)?$")
+
+
 def stable_hash(obj: Any) -> str:
     """SHA-256 (first 16 hex digits) of the canonical JSON form of ``obj``."""
     blob = json.dumps(obj, sort_keys=True, separators=(",", ":"), default=repr)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _excluded(name: str) -> bool:
+    return any(name == e or name.startswith(e + ".") for e in CODE_EXCLUDED)
+
+
+@functools.cache
+def _module_path(name: str) -> Path | None:
+    """Source file of navkit module ``name`` without importing it (None: not found)."""
+    parts = name.split(".")
+    if parts[0] != "navkit" or len(parts) < 2:
+        return None
+    if len(parts) == 2:
+        # Direct children may live outside navkit/ (package-dir mapping: navkit.planners is
+        # planners/); find_spec imports only the parent package navkit, which is empty.
+        try:
+            spec = importlib.util.find_spec(name)
+        except (ImportError, ValueError):
+            return None
+        if spec is None or spec.origin in (None, "built-in", "frozen"):
+            return None
+        origin = Path(spec.origin)
+        return origin if origin.suffix == ".py" else None
+    parent = _module_path(".".join(parts[:-1]))
+    if parent is None or parent.name != "__init__.py":
+        return None
+    for cand in (parent.parent / f"{parts[-1]}.py", parent.parent / parts[-1] / "__init__.py"):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if (
+                body
+                and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)
+            ):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+@functools.cache
+def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
+    """(hash of the docstring-free syntax tree, navkit modules it refers to) of ``name``."""
+    path = _module_path(name)
+    if path is None:
+        return "<missing>", ()
+    tree = ast.parse(path.read_bytes(), filename=str(path))
+    package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+    refs: set[str] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            refs.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base_parts = package.split(".")
+                base_parts = base_parts[: len(base_parts) - (node.level - 1)]
+                mod = ".".join(base_parts + ([node.module] if node.module else []))
+            else:
+                mod = node.module or ""
+            refs.add(mod)
+            refs.update(f"{mod}.{a.name}" for a in node.names)  # submodules imported by name
+        elif isinstance(node, ast.Constant) and isinstance(node.value, str):
+            m = _MODULE_STRING.match(node.value)
+            if m:
+                refs.add(m.group(1))
+    digest = hashlib.sha256(ast.dump(_strip_docstrings(tree)).encode()).hexdigest()
+    return digest, tuple(sorted(r for r in refs if r.startswith("navkit.")))
+
+
+def code_modules(roots: tuple[str, ...]) -> dict[str, str]:
+    """Module -> source digest for the static import closure of ``roots`` (navkit modules
+    only, :data:`CODE_EXCLUDED` not followed, names that are not modules dropped)."""
+    seen: dict[str, str] = {}
+    stack = [r for r in roots if r.startswith("navkit.")]
+    while stack:
+        name = stack.pop()
+        if name in seen or _excluded(name) or _module_path(name) is None:
+            continue
+        digest, refs = _module_digest(name)
+        seen[name] = digest
+        # a package's __init__ runs before any of its modules
+        parent = name.rpartition(".")[0]
+        stack.extend([*refs, parent])
+    return dict(sorted(seen.items()))
+
+
+def code_hash(*objects: Any) -> str:
+    """The code version of episodes run with ``objects`` (planner, follower instances): hash
+    of :func:`code_modules` of their modules plus :data:`CODE_ROOTS`, and of the tracked
+    dependency versions. See the module docstring for why a source hash."""
+    roots = tuple(
+        dict.fromkeys([*CODE_ROOTS, *(type(o).__module__ for o in objects if o is not None)])
+    )
+    return stable_hash({"modules": code_modules(roots), "dependencies": dependency_versions()})
 
 
 def dependency_versions() -> dict[str, str | None]:
@@ -111,6 +251,8 @@ class Provenance:
     follower_config: Any
     config_hash: str
     checkpoint_hash: str | None
+    code_hash: str = ""
+    """:func:`code_hash` of the planner and follower (the code version of the records)."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -152,4 +294,5 @@ def collect_provenance(planner: Any, follower: Any, extra_config: Any = None) ->
         follower_config=fc,
         config_hash=stable_hash(identity),
         checkpoint_hash=ck,
+        code_hash=code_hash(planner, follower),
     )

@@ -1,4 +1,4 @@
-"""Crash-safe, append-only store of finished episodes (SQLite, WAL, one transaction each).
+"""Crash-safe store of finished episodes, keyed by what made them (SQLite, WAL).
 
 One row per robot per finished episode (multi-robot scenes give several rows). The rows of
 one episode are written in a single transaction the moment the episode finishes, so a run
@@ -6,11 +6,30 @@ killed at any instant (SIGKILL included) leaves every finished episode complete 
 no partial episode. Durability: WAL journal with ``synchronous=FULL``; an interrupted
 transaction is rolled back by SQLite on the next open.
 
-Resume: the primary key ``(planner, follower, scenario, seed, episode, robot)`` makes a
-duplicate impossible (an insert of an existing key raises :class:`StoreError`);
-:meth:`EpisodeStore.done_episodes` tells the harness which episodes to skip. Only one
-process may write a store at a time (an exclusive ``flock`` on ``<store>.lock``); the
-harness writes from its parent process only, workers return results.
+Content identity: every episode is stored with an :class:`EpisodeIdentity`, the hash of its
+scene's content (a scene file's bytes, or a generated family's name and variant), of the
+planner and follower configuration with the checkpoint hash (``config_hash``, which also
+covers the robot-independent run options), and of the code version (``code_hash``: the
+sources and dependencies that run the episode, see :mod:`navkit.evaluation.provenance`).
+The key ``(planner, follower, scenario, seed, episode, robot)`` names *which* episode; the
+identity says *what* it was made of. The harness reuses a stored episode only when its
+identity equals the current one and it is not an error; otherwise it reruns it and replaces
+the old rows in the same transaction that writes the new ones (:meth:`EpisodeStore.append`
+with ``replace=True``), so the store holds one version of every episode and a crash leaves
+either the old rows or the new ones.
+
+Error rows (outcome :data:`ERROR_OUTCOME`: the episode raised outside the planner, or its
+worker died) are kept as a record of what happened, are never counted as done, and are not
+counted as results by the tables.
+
+Schema: :data:`SCHEMA_VERSION` 2 adds the identity columns. A schema-1 store is migrated in
+place on the first writable open (the columns are added empty; an episode without an
+identity is not done, so all of its episodes are rerun and replaced); opened read-only, a
+schema-1 store is refused with one line. A store from a newer navkit is refused.
+
+Only one process may write a store at a time (an exclusive ``flock`` on ``<store>.lock``);
+the harness writes from its parent process only, workers return results. A store that cannot
+be written (read-only file or folder) opens with ``readonly=True``: its table can be printed.
 """
 
 from __future__ import annotations
@@ -26,13 +45,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 from typing import Any
+from urllib.parse import quote
 
 import numpy as np
 from navkit.evaluation.provenance import Provenance
 
 from navkit.config import NavkitError
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 
 _SCHEMA = """
 CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
@@ -64,9 +84,36 @@ CREATE TABLE IF NOT EXISTS episodes (
     wall_s REAL,
     finished_at REAL NOT NULL,
     provenance_id INTEGER NOT NULL REFERENCES provenance(id),
+    identity TEXT,
+    scene_hash TEXT,
+    code_hash TEXT,
     PRIMARY KEY (planner, follower, scenario, seed, episode, robot)
 );
 """
+
+_IDENTITY_COLUMNS = ("identity", "scene_hash", "code_hash")
+"""Columns schema 2 added to ``episodes`` (NULL in rows migrated from schema 1)."""
+
+_INSERT_COLUMNS = (
+    "planner",
+    "follower",
+    "scenario",
+    "seed",
+    "episode",
+    "robot",
+    "outcome",
+    "success",
+    "error",
+    "metrics",
+    "latency_mean",
+    "latency_p95",
+    "n_plans",
+    "latencies",
+    "wall_s",
+    "finished_at",
+    "provenance_id",
+    *_IDENTITY_COLUMNS,
+)
 
 KEY_COLUMNS = ("planner", "follower", "scenario", "seed", "episode", "robot")
 ERROR_OUTCOME = "error"
@@ -75,6 +122,43 @@ ERROR_OUTCOME = "error"
 
 class StoreError(NavkitError):
     """The store is unusable (locked by another run, wrong schema, duplicate record)."""
+
+
+class StoreReadOnlyError(StoreError):
+    """The store exists but cannot be written (open it with ``readonly=True`` to read it)."""
+
+
+@dataclass(frozen=True)
+class EpisodeIdentity:
+    """What made a stored episode (see the module docstring)."""
+
+    scene_hash: str
+    config_hash: str
+    code_hash: str
+
+    @property
+    def identity(self) -> str:
+        """One hash over the three parts (the stored ``identity`` column)."""
+        from navkit.evaluation.provenance import stable_hash
+
+        return stable_hash([self.scene_hash, self.config_hash, self.code_hash])
+
+    @classmethod
+    def of(cls, scene_hash: str, provenance: Provenance) -> EpisodeIdentity:
+        return cls(scene_hash, provenance.config_hash, provenance.code_hash)
+
+
+@dataclass(frozen=True)
+class StoredEpisode:
+    """What the store holds for one episode key (:meth:`EpisodeStore.episode_states`)."""
+
+    identity: str | None
+    """None: stored before content identity (a migrated schema-1 row)."""
+    scene_hash: str | None
+    config_hash: str
+    code_hash: str | None
+    error: bool
+    """Some robot of the episode has outcome :data:`ERROR_OUTCOME`."""
 
 
 @dataclass(frozen=True, order=True)
@@ -114,6 +198,13 @@ class EpisodeResult:
     """Traceback text if the episode raised; its robots then have outcome ``error``."""
 
 
+def _writable(path: Path) -> bool:
+    """Whether this process may write ``path`` and create files beside it (SQLite's journal,
+    the lock file)."""
+    parent = path.parent if str(path.parent) else Path(".")
+    return os.access(path, os.W_OK) and os.access(parent, os.W_OK | os.X_OK)
+
+
 def _latency_stats(lat: np.ndarray) -> tuple[float | None, float | None]:
     if lat.size == 0:
         return None, None
@@ -140,13 +231,16 @@ class EpisodeStore:
         self.readonly = readonly
         self._lock_fd: int | None = None
         self._prov_ids: dict[str, int] = {}
+        self._closed = False
+        if self.path.is_dir():
+            raise StoreError(f"store {str(self.path)!r} is a directory, not a results store")
         if readonly:
             if not self.path.exists():
                 raise StoreError(f"store {self.path}: no such file")
-            self._conn = sqlite3.connect(
-                f"file:{self.path}?mode=ro", uri=True, isolation_level=None
-            )
+            self._conn = self._connect_readonly()
         else:
+            if self.path.exists() and not _writable(self.path):
+                raise StoreReadOnlyError(f"store {self.path} is read-only")
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self._acquire_lock()
             self._conn = sqlite3.connect(self.path, isolation_level=None)
@@ -155,6 +249,7 @@ class EpisodeStore:
             if not readonly:
                 self._conn.execute("PRAGMA journal_mode=WAL")
                 self._conn.execute("PRAGMA synchronous=FULL")
+                self._migrate()
                 self._conn.executescript(_SCHEMA)
                 self._conn.execute(
                     "INSERT OR IGNORE INTO meta VALUES ('schema_version', ?)",
@@ -163,15 +258,60 @@ class EpisodeStore:
             self._check_schema()
         except sqlite3.DatabaseError as e:
             self.close()
+            if not readonly and "readonly" in str(e):
+                raise StoreReadOnlyError(f"store {self.path} is read-only ({e})") from None
             raise StoreError(f"store {self.path}: not a navkit results store ({e})") from None
         except StoreError:
             self.close()
             raise
 
+    def _connect_readonly(self) -> sqlite3.Connection:
+        """``mode=ro``; where that cannot open (a WAL store in a folder this process may not
+        write: SQLite cannot make the shared-memory file), ``immutable=1``, which reads the
+        file as it is without locking (nobody can be writing a store that cannot be
+        written)."""
+        uri = f"file:{quote(str(self.path.resolve()))}"
+        conn = sqlite3.connect(f"{uri}?mode=ro", uri=True, isolation_level=None)
+        try:
+            conn.execute("SELECT COUNT(*) FROM sqlite_master").fetchone()
+            return conn
+        except sqlite3.OperationalError:
+            conn.close()
+        return sqlite3.connect(f"{uri}?mode=ro&immutable=1", uri=True, isolation_level=None)
+
+    def _migrate(self) -> None:
+        """Schema 1 -> 2: add the identity columns (empty) in one transaction."""
+        has = self._conn.execute(
+            "SELECT name FROM sqlite_master WHERE type='table' AND name IN ('meta','episodes')"
+        ).fetchall()
+        if len(has) < 2:
+            return
+        row = self._conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
+        if row is None or row[0] != "1":
+            return
+        self._conn.execute("BEGIN IMMEDIATE")
+        try:
+            cols = {r[1] for r in self._conn.execute("PRAGMA table_info(episodes)")}
+            for c in _IDENTITY_COLUMNS:
+                if c not in cols:
+                    self._conn.execute(f"ALTER TABLE episodes ADD COLUMN {c} TEXT")
+            self._conn.execute(
+                "UPDATE meta SET value=? WHERE key='schema_version'", (str(SCHEMA_VERSION),)
+            )
+            self._conn.execute("COMMIT")
+        except BaseException:
+            self._conn.execute("ROLLBACK")
+            raise
+
     # -- lifecycle -------------------------------------------------------------------------
     def _acquire_lock(self) -> None:
         lock_path = self.path.with_name(self.path.name + ".lock")
-        fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError as e:
+            raise StoreError(
+                f"store {self.path}: cannot open its lock file {lock_path} ({e.strerror or e})"
+            ) from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -187,14 +327,23 @@ class EpisodeStore:
             row = self._conn.execute("SELECT value FROM meta WHERE key='schema_version'").fetchone()
         except sqlite3.DatabaseError as e:
             raise StoreError(f"store {self.path}: not a navkit results store ({e})") from None
-        if row is None or int(row[0]) != SCHEMA_VERSION:
+        version = None if row is None else str(row[0])
+        if version == "1" and self.readonly:
             raise StoreError(
-                f"store {self.path}: schema version {row and row[0]}, this navkit writes "
+                f"store {self.path}: schema version 1, made before content identity; its "
+                "episodes cannot be shown as current results (open it writable once: the "
+                "run migrates it and reruns them)"
+            )
+        if version != str(SCHEMA_VERSION):
+            raise StoreError(
+                f"store {self.path}: schema version {version}, this navkit reads "
                 f"{SCHEMA_VERSION}; use another --out"
             )
 
     def close(self) -> None:
-        self._conn.close()
+        if not self._closed and hasattr(self, "_conn"):
+            self._conn.close()
+            self._closed = True
         if self._lock_fd is not None:
             fcntl.flock(self._lock_fd, fcntl.LOCK_UN)
             os.close(self._lock_fd)
@@ -230,8 +379,24 @@ class EpisodeStore:
         self._prov_ids[h] = pid
         return pid
 
-    def append(self, result: EpisodeResult, provenance: Provenance) -> None:
-        """Write all robots of one finished episode atomically (one transaction)."""
+    def append(
+        self,
+        result: EpisodeResult,
+        provenance: Provenance,
+        identity: EpisodeIdentity | None = None,
+        *,
+        replace: bool = False,
+    ) -> None:
+        """Write all robots of one finished episode atomically (one transaction).
+
+        ``identity`` defaults to the scene hash of the key's scenario
+        (:func:`navkit.evaluation.manifest.scene_hash`) with ``provenance``'s config and code
+        hashes. ``replace``: delete the rows stored for the same episode key (a stale or
+        failed version) in the same transaction; without it, an existing key is an error."""
+        if identity is None:
+            from navkit.evaluation.manifest import scene_hash
+
+            identity = EpisodeIdentity.of(scene_hash(result.key.scenario), provenance)
         if self.readonly:
             raise StoreError(f"store {self.path}: opened read-only")
         if not result.robots:
@@ -263,13 +428,21 @@ class EpisodeStore:
                     now,
                 )
             )
+        ident = (identity.identity, identity.scene_hash, identity.code_hash)
+        sql = (
+            f"INSERT INTO episodes ({', '.join(_INSERT_COLUMNS)}) "
+            f"VALUES ({', '.join('?' * len(_INSERT_COLUMNS))})"
+        )
         try:
             self._conn.execute("BEGIN IMMEDIATE")
+            if replace:
+                self._conn.execute(
+                    "DELETE FROM episodes WHERE planner=? AND follower=? AND scenario=? "
+                    "AND seed=? AND episode=?",
+                    (k.planner, k.follower, k.scenario, int(k.seed), int(k.episode)),
+                )
             pid = self._provenance_id(provenance)
-            self._conn.executemany(
-                "INSERT INTO episodes VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                [(*row, pid) for row in rows],
-            )
+            self._conn.executemany(sql, [(*row, pid, *ident) for row in rows])
             self._conn.execute("COMMIT")
         except sqlite3.IntegrityError as e:
             self._conn.execute("ROLLBACK")
@@ -282,13 +455,27 @@ class EpisodeStore:
             raise
 
     # -- reading ---------------------------------------------------------------------------
-    def done_episodes(self, planner: str, follower: str) -> set[tuple[str, int, int]]:
-        """``(scenario, seed, episode)`` of every stored episode of ``planner``/``follower``."""
+    def episode_states(
+        self, planner: str, follower: str
+    ) -> dict[tuple[str, int, int], StoredEpisode]:
+        """``(scenario, seed, episode)`` -> :class:`StoredEpisode` for every stored episode of
+        ``planner``/``follower`` (the harness compares each with the current identity)."""
         cur = self._conn.execute(
-            "SELECT DISTINCT scenario, seed, episode FROM episodes WHERE planner=? AND follower=?",
-            (planner, follower),
+            "SELECT e.scenario, e.seed, e.episode, MAX(e.identity), MAX(e.scene_hash), "
+            "MAX(p.config_hash), MAX(e.code_hash), MAX(e.outcome = ?) FROM episodes e "
+            "JOIN provenance p ON e.provenance_id = p.id WHERE e.planner=? AND e.follower=? "
+            "GROUP BY e.scenario, e.seed, e.episode",
+            (ERROR_OUTCOME, planner, follower),
         )
-        return {(str(s), int(sd), int(e)) for s, sd, e in cur}
+        return {
+            (str(sc), int(sd), int(ep)): StoredEpisode(ident, sh, str(ch), code, bool(err))
+            for sc, sd, ep, ident, sh, ch, code, err in cur
+        }
+
+    def done_episodes(self, planner: str, follower: str) -> set[tuple[str, int, int]]:
+        """``(scenario, seed, episode)`` of every stored episode of ``planner``/``follower``
+        that is not an error (whatever its identity: the harness also checks that)."""
+        return {k for k, st in self.episode_states(planner, follower).items() if not st.error}
 
     def count(self) -> int:
         """Number of rows (robot-episodes)."""
@@ -305,9 +492,9 @@ class EpisodeStore:
 
     def drop_other_configs(self, planner: str, follower: str, config_hash: str) -> int:
         """Delete the rows of ``planner``/``follower`` made with a config hash other than
-        ``config_hash``; returns how many robot-episode rows went. For caches (``make
-        reports``) whose planner was reconfigured or retrained; ``navkit compare`` refuses
-        such a store instead (:func:`navkit.evaluation.compare_cli.check_store_consistency`)."""
+        ``config_hash``; returns how many robot-episode rows went. The harness reruns and
+        replaces such rows anyway (their identity differs); this frees the rows of episodes
+        the current manifest no longer names."""
         if self.readonly:
             raise StoreError(f"store {self.path}: opened read-only")
         with self._conn:
@@ -325,7 +512,8 @@ class EpisodeStore:
             "SELECT e.planner, e.follower, e.scenario, e.seed, e.episode, e.robot, e.outcome, "
             "e.success, e.error, e.metrics, e.latency_mean, e.latency_p95, e.n_plans, "
             "e.latencies, e.wall_s, e.finished_at, p.navkit_version, p.git_commit, "
-            "p.config_hash, p.checkpoint_hash FROM episodes e JOIN provenance p ON "
+            "p.config_hash, p.checkpoint_hash, e.identity, e.scene_hash, e.code_hash "
+            "FROM episodes e JOIN provenance p ON "
             "e.provenance_id = p.id"
         )
         args: tuple[Any, ...] = ()
@@ -354,6 +542,9 @@ class EpisodeStore:
             "git_commit",
             "config_hash",
             "checkpoint_hash",
+            "identity",
+            "scene_hash",
+            "code_hash",
         )
         for row in self._conn.execute(sql, args):
             d = dict(zip(names, row, strict=True))

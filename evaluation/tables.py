@@ -14,15 +14,22 @@ TIME [s]      mean episode time, successful episodes             bootstrap (BCa)
 dtheta [rad]  mean per-step steering change, successful eps.     bootstrap (BCa)
 NCOLL         mean collision events per episode, **all** eps.    bootstrap (BCa)
 lat [ms]      planning-call wall time: mean and 95th percentile  - (calls are not independent)
-ERR           planner raised (outcome error or planner_error)    -
+ERR           planner raised (``planner_error``), and episodes   -
+              that ended in an error (``+k not counted``)
 ============  =================================================  ==========================
 
 The paper averages LEN and TIME "at each success episode"; CUR is worded "at each episode"
 (which may mean all episodes) and delta-theta is not specified. Here CUR and delta-theta are
 averaged over successful episodes too, so every path metric describes the same episodes and
 a planner that collides early is not credited with a short, straight stub; ``over="all"`` in
-a custom :class:`MetricSpec` changes that. Episodes that raised in the harness (outcome
-``error``, no metrics) count as failures for SUCC and are excluded from the other columns.
+a custom :class:`MetricSpec` changes that.
+
+Error rows are not results: an episode that ended in an error outside the planner (outcome
+``error``: its scene could not be built, its worker died) says nothing about the planner, is
+rerun by the next run of the same command, and is left out of every column, N and SUCC
+included; the ERR column shows how many there were (``0 +3 not counted``). A planner that
+raised mid-episode (``planner_error``) is a result of that planner: a failure in SUCC,
+counted in ERR, its partial episode's metrics kept.
 
 Paired tests (:func:`pairwise_tests`) compare each planner with a reference on the shared
 (scenario, seed, episode, robot) keys: McNemar's exact test for SUCC; for the continuous
@@ -39,6 +46,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import os
 import zlib
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
@@ -96,12 +104,16 @@ class TableRow:
     planner: str
     follower: str
     n: int
+    """Robot-episodes with a result (error rows excluded)."""
     n_errors: int
+    """Of ``n``: robot-episodes in which the planner raised (``planner_error``)."""
     succ: Interval
     metrics: dict[str, Interval] = field(default_factory=dict)
     latency_mean_ms: float = math.nan
     latency_p95_ms: float = math.nan
     n_plans: int = 0
+    n_not_counted: int = 0
+    """Robot-episodes that ended in an error (outcome ``error``): not in ``n`` or any column."""
 
 
 @dataclass
@@ -165,14 +177,14 @@ def build_table(
                 )
             ok_rows = [r for r in g if r["outcome"] != ERROR_OUTCOME]
             succ_rows = [r for r in ok_rows if r["success"]]
-            n_succ = sum(1 for r in g if r["success"])
             tr = TableRow(
                 s,
                 p,
                 next(iter(followers[(s, p)])),
-                n=len(g),
-                n_errors=sum(1 for r in g if r["outcome"] in CRASH_OUTCOMES),
-                succ=wilson_interval(n_succ, len(g), confidence),
+                n=len(ok_rows),
+                n_errors=sum(1 for r in ok_rows if r["outcome"] in CRASH_OUTCOMES),
+                succ=wilson_interval(len(succ_rows), len(ok_rows), confidence),
+                n_not_counted=len(g) - len(ok_rows),
             )
             for m in metrics:
                 src = succ_rows if m.over == "success" else ok_rows
@@ -215,12 +227,13 @@ def pairwise_tests(
 ) -> list[PairwiseRow]:
     """Paired tests of every other planner against ``reference``, per scenario.
 
-    Differences are ``other - reference``. Keys are (scenario, seed, episode, robot);
-    episodes that raised are excluded from the continuous metrics but count as failures
-    for SUCC.
+    Differences are ``other - reference``. Keys are (scenario, seed, episode, robot); a key
+    where either planner's episode ended in an error (outcome ``error``) is not a pair.
     """
     by: dict[tuple[str, str], dict[tuple[int, int, int], dict[str, Any]]] = {}
     for r in rows:
+        if r["outcome"] == ERROR_OUTCOME:
+            continue
         by.setdefault((r["scenario"], r["planner"]), {})[(r["seed"], r["episode"], r["robot"])] = r
     scen_order = list(scenarios) if scenarios is not None else list(dict.fromkeys(s for s, _ in by))
     plan_order = list(planners) if planners is not None else list(dict.fromkeys(p for _, p in by))
@@ -241,8 +254,6 @@ def pairwise_tests(
                 xs, ys = [], []
                 for k in shared:
                     ro, rr = oth[k], ref[k]
-                    if ERROR_OUTCOME in (ro["outcome"], rr["outcome"]):
-                        continue
                     if m.over == "success" and not (ro["success"] and rr["success"]):
                         continue
                     vo, vr = _metric_value(ro, m.key), _metric_value(rr, m.key)
@@ -305,8 +316,14 @@ def _cells(table: ResultsTable, r: TableRow) -> list[str]:
         iv = r.metrics[m.label]
         cells.append(_fmt_ci(iv, m.digits) + (f" n={iv.n}" if m.over == "success" else ""))
     cells.append(f"{_fmt(r.latency_mean_ms, 2)} / {_fmt(r.latency_p95_ms, 2)}")
-    cells.append(str(r.n_errors))
+    cells.append(_err_cell(r))
     return cells
+
+
+def _err_cell(r: TableRow) -> str:
+    if r.n_not_counted:
+        return f"{r.n_errors} +{r.n_not_counted} not counted"
+    return str(r.n_errors)
 
 
 def format_terminal(table: ResultsTable) -> str:
@@ -396,6 +413,7 @@ def table_records(table: ResultsTable) -> list[dict[str, Any]]:
             "follower": r.follower,
             "n": r.n,
             "n_errors": r.n_errors,
+            "n_not_counted": r.n_not_counted,
             "succ": r.succ.estimate,
             "succ_low": r.succ.low,
             "succ_high": r.succ.high,
@@ -482,6 +500,12 @@ def format_pairwise(rows: Sequence[PairwiseRow], markdown: bool = False) -> str:
     return "\n".join(lines)
 
 
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(f".{path.name}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def write_outputs(
     table: ResultsTable,
     pairwise: Sequence[PairwiseRow] | None,
@@ -489,17 +513,24 @@ def write_outputs(
     stem: str = "table",
     caption: str = "Performance of the planners",
 ) -> list[Path]:
-    """Write ``<stem>.csv``, ``.md``, ``.tex`` (and ``<stem>_pairwise.csv``/``.md``)."""
+    """Write ``<stem>.csv``, ``.md``, ``.tex`` (and ``<stem>_pairwise.csv``/``.md``).
+
+    Every file describes this table only: without paired tests (one planner) the
+    ``<stem>_pairwise.*`` files of an earlier run are removed, not left beside the new table.
+    Each file is written to a temporary name and renamed, so a crash never leaves half a
+    table."""
     out_dir.mkdir(parents=True, exist_ok=True)
     written = []
-    for suffix, text in (
+    files = [
         (".csv", format_csv(table)),
         (".md", format_markdown(table) + "\n"),
         (".tex", format_latex(table, caption) + "\n"),
-    ):
+    ]
+    for suffix, text in files:
         p = out_dir / f"{stem}{suffix}"
-        p.write_text(text)
+        _write_atomic(p, text)
         written.append(p)
+    pw_paths = [out_dir / f"{stem}_pairwise.csv", out_dir / f"{stem}_pairwise.md"]
     if pairwise:
         recs = pairwise_records(pairwise)
         buf = io.StringIO()
@@ -507,10 +538,10 @@ def write_outputs(
         w.writeheader()
         for rec in recs:
             w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in rec.items()})
-        p = out_dir / f"{stem}_pairwise.csv"
-        p.write_text(buf.getvalue())
-        written.append(p)
-        p = out_dir / f"{stem}_pairwise.md"
-        p.write_text(format_pairwise(pairwise, markdown=True) + "\n")
-        written.append(p)
+        _write_atomic(pw_paths[0], buf.getvalue())
+        _write_atomic(pw_paths[1], format_pairwise(pairwise, markdown=True) + "\n")
+        written += pw_paths
+    else:
+        for p in pw_paths:
+            p.unlink(missing_ok=True)
     return written

@@ -12,6 +12,7 @@ import textwrap
 import time
 from collections import Counter
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -202,8 +203,10 @@ class TestHarness:
         m = build_manifest(["a"], 6, seed=1)
 
         class InterruptingStore(EpisodeStore):
-            def append(self, result: EpisodeResult, provenance: Provenance) -> None:
-                super().append(result, provenance)
+            def append(
+                self, result: EpisodeResult, provenance: Provenance, *a: Any, **kw: Any
+            ) -> None:
+                super().append(result, provenance, *a, **kw)
                 if self.count() == 3:
                     raise KeyboardInterrupt
 
@@ -389,7 +392,7 @@ class TestCompareCli:
         assert len(err.splitlines()) == 1 and needle in err and err.startswith("navkit: error")
         assert not (tmp_path / "episodes.sqlite").exists()
 
-    def test_fake_run_writes_tables_and_refuses_mixed_configs(
+    def test_fake_run_writes_tables_and_reruns_other_configs(
         self, tmp_path: Path, capsys: pytest.CaptureFixture[str]
     ) -> None:
         argv = [
@@ -414,13 +417,20 @@ class TestCompareCli:
         assert run_compare(cli_args(*argv), runner=FakeRunner()) == 0
         captured = capsys.readouterr()
         assert "0 episodes run, 24 already in the store" in captured.err
+        assert "rerun" not in captured.err
         assert captured.out == out
-        # a different default configuration under the same spec is refused
-        argv2 = [a if a != "straight,straight:spacing=0.1" else "straight" for a in argv]
+        # episodes stored with another configuration of the same spec are rerun, not reused
         with EpisodeStore(tmp_path / "episodes.sqlite") as st:
+            st._conn.execute("UPDATE episodes SET identity='old' WHERE planner='straight'")
             st._conn.execute("UPDATE provenance SET config_hash='0000'")
-        assert run_compare(cli_args(*argv2), runner=FakeRunner()) == 2
-        assert "another configuration" in capsys.readouterr().err
+        argv2 = [a if a != "straight,straight:spacing=0.1" else "straight" for a in argv]
+        assert run_compare(cli_args(*argv2), runner=FakeRunner()) == 0
+        err = capsys.readouterr().err
+        assert "12 episodes rerun: straight configuration or checkpoint changed" in err
+        assert "12 episodes run, 0 already in the store" in err
+        with EpisodeStore(tmp_path / "episodes.sqlite", readonly=True) as st:
+            assert st.count() == 24  # replaced, not duplicated
+            assert "old" not in {r["identity"] for r in st.iter_rows()}
 
     def test_real_core_end_to_end(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         rc = run_compare(

@@ -93,10 +93,12 @@ def rows(tmp_path: Path) -> list[dict[str, Any]]:
 def test_table_values_by_hand(rows: list[dict[str, Any]]) -> None:
     t = build_table(rows, planners=["A", "b_planner"])
     a, b = t.rows
-    assert (a.planner, a.n, a.n_errors) == ("A", 5, 1)
-    # SUCC counts the crashed episode as a failure: 3/5
-    assert a.succ.estimate == pytest.approx(0.6)
-    w = wilson_interval(3, 5)
+    # the episode that ended in an error is not a result: N 4, shown as not counted
+    assert (a.planner, a.n, a.n_errors, a.n_not_counted) == ("A", 4, 0, 1)
+    assert (b.n, b.n_not_counted) == (5, 0)
+    # SUCC over the 4 results: 3/4 (the error is neither a success nor a failure)
+    assert a.succ.estimate == pytest.approx(0.75)
+    w = wilson_interval(3, 4)
     assert (a.succ.low, a.succ.high) == pytest.approx((w.low, w.high))
     # over successful episodes 0, 1, 3
     assert a.metrics["LEN"].estimate == pytest.approx(5.0) and a.metrics["LEN"].n == 3
@@ -127,11 +129,11 @@ def test_table_is_deterministic_and_cell_independent(rows: list[dict[str, Any]])
 
 def test_pairwise_by_hand(rows: list[dict[str, Any]]) -> None:
     pw = {r.metric: r.test for r in pairwise_tests(rows, "A")}
-    # b_planner succeeds alone on episodes 2 and 4 (b = 2), A alone on episode 1 (c = 1):
-    # exact McNemar p = P(|X - 1.5| >= 0.5), X ~ Bin(3, 1/2) = 1
+    # episode 4 (A's error) is no pair; b_planner succeeds alone on episode 2 (b = 1), A alone
+    # on episode 1 (c = 1): exact McNemar p = P(|X - 1| >= 0), X ~ Bin(2, 1/2) = 1
     s = pw["SUCC"]
-    assert (s.n, s.statistic, s.p_value) == (5, 2.0, pytest.approx(1.0))
-    assert s.estimate == pytest.approx((2 - 1) / 5)
+    assert (s.n, s.statistic, s.p_value) == (4, 1.0, pytest.approx(1.0))
+    assert s.estimate == pytest.approx(0.0)
     # LEN on the episodes where both succeeded (0 and 3): differences 0.5 and 0.5
     ln = pw["LEN"]
     assert ln.n == 2 and ln.estimate == pytest.approx(0.5)
@@ -145,13 +147,13 @@ def test_pairwise_by_hand(rows: list[dict[str, Any]]) -> None:
 def test_formats(rows: list[dict[str, Any]], tmp_path: Path) -> None:
     t = build_table(rows, planners=["A", "b_planner"])
     text = format_terminal(t)
-    assert "0.600 [" in text and "SUCC [95% CI]" in text
+    assert "0.750 [" in text and "SUCC [95% CI]" in text and "0 +1 not counted" in text
     md = format_markdown(t).splitlines()
     assert len(md) == 4 and md[0].startswith("| scenario | planner | N |")
     tex = format_latex(t)
     assert r"b\_planner" in tex and r"\begin{tabular}" in tex and r"\bottomrule" in tex
     recs = list(csv.DictReader(io.StringIO(format_csv(t))))
-    assert float(recs[0]["succ"]) == pytest.approx(0.6)
+    assert float(recs[0]["succ"]) == pytest.approx(0.75) and recs[0]["n_not_counted"] == "1"
     assert float(recs[0]["len"]) == pytest.approx(5.0) and recs[0]["len_n"] == "3"
     assert float(recs[0]["latency_p95_ms"]) == pytest.approx(3.85, abs=1e-4)
     pw = pairwise_tests(rows, "A")
