@@ -30,6 +30,14 @@ from typing import Any
 
 import numpy as np
 from navkit.learned import bezier
+from navkit.learned.checkpoint_files import (
+    VELOCITY_MARKER,
+    CheckpointError,
+    CheckpointMismatchError,
+    checkpoint_kind,
+    load_sb3_data,
+    read_json_object,
+)
 from navkit.learned.pathrl_env import (
     N_FRAMES,
     PathRLEnvConfig,
@@ -37,7 +45,7 @@ from navkit.learned.pathrl_env import (
     observation_space,
 )
 
-from navkit.config import ConfigError, NavkitError, from_mapping, require
+from navkit.config import ConfigError, from_mapping, require
 from navkit.geometry import FloatArray
 from navkit.planning import Observation, PathPlan, Planner, PlannerContext, PlanResult, PlanStatus
 from navkit.robot import footprint_box, footprint_boxes
@@ -47,10 +55,6 @@ CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 PATH_SAMPLES = 16
 """Poses per Bézier path in the shield's footprint check (every 2.7 cm of a 0.4 m path)."""
 DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "pathrl_default.zip"
-
-
-class CheckpointMismatchError(NavkitError):
-    """The checkpoint's observation/action layout does not match the planner's."""
 
 
 @dataclass(frozen=True)
@@ -167,15 +171,15 @@ class PathRLPlanner(Planner):
         from navkit.learned.sac import SharedEncoderSAC
 
         cp = resolve_checkpoint(self.config.checkpoint)
-        if not cp.exists():
-            raise ConfigError(f"pathrl: checkpoint {str(cp)!r} does not exist")
+        if checkpoint_kind(cp) == VELOCITY_MARKER:
+            raise CheckpointMismatchError(
+                f"pathrl: checkpoint {str(cp)!r} is a velocity-policy checkpoint (ppo, sac or "
+                "psd: it has env_config.json beside it), not a PathRL one"
+            )
         from stable_baselines3 import SAC
-        from stable_baselines3.common.save_util import load_from_zip_file
 
         torch.set_num_threads(1)
-        data, _, _ = load_from_zip_file(cp, device="cpu", load_data=True)
-        if data is None or "observation_space" not in data:
-            raise ConfigError(f"pathrl: {cp} is not a stable-baselines3 checkpoint")
+        data = load_sb3_data(cp, "pathrl")
         meta_p = metadata_path(cp)
         if not meta_p.exists():
             # Without it the action map, speed and frames would silently take the defaults.
@@ -185,8 +189,8 @@ class PathRLPlanner(Planner):
                 "`navkit train pathrl` writes it, navkit.learned.pathrl_planner.write_metadata "
                 "makes one"
             )
-        meta = json.loads(meta_p.read_text())
-        self.env_config = from_mapping(PathRLEnvConfig, meta.get("env", {}), "checkpoint env")
+        meta = read_json_object(meta_p, "pathrl")
+        self.env_config = from_mapping(PathRLEnvConfig, meta.get("env", {}), f"{meta_p} env")
         # The follower its paths are driven by: the training one, unless the sidecar names a
         # deployment follower chosen after training (with the reason recorded beside it).
         self.preferred_follower = str(meta.get("follower") or self.env_config.follower)
@@ -200,7 +204,13 @@ class PathRLPlanner(Planner):
                 f"metadata {meta_p.name}"
             )
         shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
-        model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
+        try:
+            model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
+        except Exception as exc:  # weights that do not fit the network the data describes
+            raise CheckpointError(
+                f"pathrl: cannot load the weights of {str(cp)!r} ({type(exc).__name__}: "
+                f"{str(exc).splitlines()[0] if str(exc) else ''})"
+            ) from None
         # The replay buffer SB3 allocates on load (lazily: 2.4 GB of untouched pages for a
         # 60k-transition buffer) would be copied, page by page, with every per-robot deepcopy
         # of the planner (run_episode): 8 robots ran a machine out of memory. Acting needs none.

@@ -45,6 +45,7 @@ from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 from navkit.learned.pathrl_planner import write_metadata
 
 from navkit.config import ConfigError, from_mapping, to_mapping
+from navkit.io import load_yaml_mapping
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
 REWARD_TERMS = ("r_goal", "r_safe", "r_curvature", "r_straight", "r_progress", "r_steer_change")
@@ -119,6 +120,7 @@ def load_config(config: str | Path | dict[str, Any] | TrainConfig | None) -> Tra
         return config
     if config is None:
         config = "default"
+    where = "config"
     if isinstance(config, str | Path):
         p = Path(config)
         if not p.exists() and (CONFIG_DIR / f"{config}.yaml").exists():
@@ -129,9 +131,12 @@ def load_config(config: str | Path | dict[str, Any] | TrainConfig | None) -> Tra
                 f"config: no file {str(config)!r} and no bundled config of that "
                 f"name; bundled: {names}"
             )
-        data = yaml.safe_load(p.read_text()) or {}
+        data = load_yaml_mapping(p, "training config")
+        where = f"training config {str(p)!r}"
     else:
         data = dict(config)
+    if not isinstance(data, dict):
+        raise ConfigError(f"config: expected a mapping, got {type(data).__name__}")
     if "base" in data:
         # ``base: NAME`` inherits a bundled/other config; sections merge key by key.
         data = dict(data)
@@ -139,7 +144,7 @@ def load_config(config: str | Path | dict[str, Any] | TrainConfig | None) -> Tra
         for k, v in data.items():
             base[k] = {**base[k], **v} if isinstance(v, dict) and k != "curriculum" else v
         data = base
-    return from_mapping(TrainConfig, data, "config")
+    return from_mapping(TrainConfig, data, where)
 
 
 def _make_env(cfg: PathRLEnvConfig, seed: int) -> Any:
@@ -413,7 +418,7 @@ def _init_source(src_run: Path) -> tuple[Path, Path | None, dict[str, Any], dict
             "checkpoint/state.json)"
         )
     src_cfg = (
-        yaml.safe_load((src_run / "config.yaml").read_text())
+        load_yaml_mapping(src_run / "config.yaml", "run config")
         if (src_run / "config.yaml").exists()
         else {}
     )

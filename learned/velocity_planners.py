@@ -29,6 +29,14 @@ from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
+from navkit.learned.checkpoint_files import (
+    PATHRL_MARKER,
+    CheckpointError,
+    CheckpointMismatchError,
+    check_sb3_zip,
+    checkpoint_kind,
+    read_json_object,
+)
 from navkit.learned.velocity_env import (
     FrameHistory,
     VelocityEnvConfig,
@@ -50,11 +58,7 @@ from navkit.sensing import SensorConfig
 CHECKPOINT_ROOT = Path(__file__).resolve().parent / "checkpoints"
 
 
-class CheckpointMismatchError(NavkitError):
-    """A checkpoint that does not fit the planner or the sensor layout."""
-
-
-class MissingCheckpointError(NavkitError):
+class MissingCheckpointError(CheckpointError):
     """No checkpoint where one was expected."""
 
 
@@ -110,6 +114,11 @@ def load_policy(
     named = CHECKPOINT_ROOT / f"{algo}_{checkpoint}"
     if checkpoint and "/" not in str(checkpoint) and not path.exists() and named.is_dir():
         path = named  # a shipped named checkpoint, e.g. ppo:checkpoint=speed02
+    if checkpoint_kind(path) == PATHRL_MARKER:
+        raise CheckpointMismatchError(
+            f"{algo}: checkpoint {str(path)!r} is a PathRL checkpoint (a .zip with its .json "
+            f"beside it), not a {algo} one; use --planner pathrl:checkpoint={path}"
+        )
     model_file = path / "model.zip" if path.is_dir() or not path.suffix else path
     folder = model_file.parent
     rec_file = folder / "env_config.json"
@@ -118,12 +127,15 @@ def load_policy(
             f"{algo}: no checkpoint at {folder} (needs model.zip and env_config.json); train "
             f"one with `navkit train {algo}` and pass --planner {algo}:checkpoint=<out dir>"
         )
-    rec = json.loads(rec_file.read_text())
+    rec = read_json_object(rec_file, algo)
+    check_sb3_zip(model_file, algo)
     ck_algo = rec.get("algo")
     if ck_algo != algo:
         raise CheckpointMismatchError(
             f"{algo}: checkpoint {folder} was trained as {ck_algo!r}, not {algo!r}"
         )
+    if not isinstance(rec.get("env"), dict):
+        raise CheckpointError(f"{algo}: {rec_file} has no 'env' mapping (the training env config)")
     env_cfg = VelocityEnvConfig.from_mapping(rec["env"])
     sensor = sensor or SensorConfig()
     expected = env_cfg.layout(sensor)

@@ -38,6 +38,7 @@ from navkit.learned.velocity_env import VelocityEnv, VelocityEnvConfig
 from navkit.learned.velocity_planners import save_checkpoint_folder
 
 from navkit.config import ConfigError, from_mapping, require, to_mapping
+from navkit.io import load_yaml_mapping
 
 ALGOS = ("ppo", "sac", "psd")
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -161,8 +162,8 @@ class VelocityTrainConfig:
         )
 
     @classmethod
-    def from_mapping(cls, data: Any) -> VelocityTrainConfig:
-        return from_mapping(cls, data, "config")
+    def from_mapping(cls, data: Any, where: str = "config") -> VelocityTrainConfig:
+        return from_mapping(cls, data, where)
 
 
 def load_config(path: str | Path | None, algo: str) -> VelocityTrainConfig:
@@ -181,9 +182,9 @@ def load_config(path: str | Path | None, algo: str) -> VelocityTrainConfig:
                 names = " nor ".join(c.name for c in cands)
                 raise ConfigError(f"config: no file {path!r} (nor {names} in {CONFIG_DIR})")
             p = found[0]
-    data = yaml.safe_load(p.read_text()) or {}
+    data = load_yaml_mapping(p, "training config")
     data.setdefault("algo", algo)
-    cfg = VelocityTrainConfig.from_mapping(data)
+    cfg = VelocityTrainConfig.from_mapping(data, f"training config {str(p)!r}")
     if cfg.algo != algo:
         raise ConfigError(f"config {p}: algo is {cfg.algo!r} but training {algo!r} was asked")
     return cfg
@@ -789,7 +790,7 @@ def run_velocity_train(args: argparse.Namespace) -> int:
     """Run ``navkit train <algo>`` from parsed :func:`add_velocity_train_args` arguments."""
     algo = str(args.algo)
     cfg = load_config(args.config, algo)
-    if getattr(args, "steps", None):
+    if getattr(args, "steps", None) is not None:
         cfg = dataclasses.replace(cfg, total_steps=int(args.steps))
     out = args.out or f"runs/{algo}"
     path = train(

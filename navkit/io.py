@@ -21,10 +21,10 @@ from typing import Any
 
 import yaml
 
-from navkit.config import NavkitError
+from navkit.config import ConfigError, NavkitError
 
 
-class InputError(NavkitError):
+class InputError(ConfigError):
     """An input file cannot be read as what it should be; the message names the file."""
 
 

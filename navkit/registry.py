@@ -34,9 +34,28 @@ class UnknownIdError(NavkitError, KeyError):
 
 @dataclass(frozen=True)
 class Entry:
+    """A registered id: its lazy ``"module:Class"`` import and a one-line description.
+
+    ``distribution`` names the installed package that registered it through the
+    ``navkit.planners`` / ``navkit.followers`` entry-point group (``None`` for navkit's own).
+    """
+
     id: str
     entry_point: str
     description: str = ""
+    distribution: str | None = None
+
+    def summary(self) -> str:
+        """The line ``navkit list`` prints: the description, or for another package's entry
+        point its class docstring's first line and the distribution's name."""
+        if self.distribution is None:
+            return self.description
+        try:
+            doc = (_load(self).__doc__ or "").strip()
+        except Exception as exc:  # shown, not swallowed: the id stays listed with the reason
+            return f"(from {self.distribution}; not importable: {type(exc).__name__}: {exc})"
+        first = doc.splitlines()[0] if doc else "(no docstring)"
+        return f"{first} (from {self.distribution})"
 
 
 _PLANNERS: dict[str, Entry] = {}
@@ -61,14 +80,9 @@ def _load_entry_points() -> None:
     _LOADED_EPS = True
     for group, table in (("navkit.planners", _PLANNERS), ("navkit.followers", _FOLLOWERS)):
         for ep in entry_points(group=group):
-            table.setdefault(
-                ep.name,
-                Entry(
-                    ep.name,
-                    ep.value,
-                    f"(entry point of {ep.dist})" if getattr(ep, "dist", None) else "",
-                ),
-            )
+            dist = getattr(ep, "dist", None)
+            name = getattr(dist, "name", None) or getattr(dist, "metadata", {}).get("Name")
+            table.setdefault(ep.name, Entry(ep.name, ep.value, "", str(name or "unknown")))
 
 
 def planner_ids() -> list[str]:

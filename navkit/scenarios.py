@@ -41,6 +41,13 @@ from navkit.robot import RobotConfig, footprint_box
 
 Pose = tuple[float, float, float]
 
+MAX_TIME_LIMIT = 3600.0
+"""Longest episode a scenario may ask for [s] (36,000 control steps at 0.1 s): a larger
+``time_limit`` is a typo, and a robot that never arrives would otherwise run for days."""
+
+MAX_ARENA_SIDE = 500.0
+"""Largest arena side [m]; the sensors' and planners' world grids are sized from the arena."""
+
 
 @dataclass(frozen=True)
 class RobotSpec:
@@ -71,7 +78,7 @@ class Scenario:
     agent_params: dict[str, dict[str, Any]] = field(default_factory=dict, hash=False)
     """Per behaviour model, options for it (e.g. ``orca: {time_horizon: 3.0}``)."""
     time_limit: float = 60.0
-    """Episode timeout [s]."""
+    """Episode timeout [s], at most :data:`MAX_TIME_LIMIT`."""
     goal_tolerance: float = 0.2
     """Goal reached when the rear-axle centre is within this distance [m] of the goal."""
     robot: RobotConfig = field(default_factory=RobotConfig)
@@ -83,7 +90,16 @@ class Scenario:
     def __post_init__(self) -> None:
         w, h = self.arena
         require(w > 0 and h > 0, "arena", f"width and height must be positive, got {self.arena}")
-        require(self.time_limit > 0, "time_limit", f"must be positive, got {self.time_limit}")
+        require(
+            w <= MAX_ARENA_SIDE and h <= MAX_ARENA_SIDE,
+            "arena",
+            f"width and height must be at most {MAX_ARENA_SIDE:g} m, got {self.arena}",
+        )
+        require(
+            0 < self.time_limit <= MAX_TIME_LIMIT,
+            "time_limit",
+            f"must be in (0, {MAX_TIME_LIMIT:g}] s, got {self.time_limit}",
+        )
         require(self.goal_tolerance > 0, "goal_tolerance", "must be positive")
         require(len(self.robots) >= 1, "robots", "at least one robot is required")
         for i, c in enumerate(self.circles):
@@ -173,18 +189,15 @@ def scenario_from_dict(data: Any, where: str = "scenario") -> Scenario:
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Load a scenario YAML file; errors name the file and the field."""
-    import yaml
+    """Load a scenario YAML file; errors name the file and the field.
+
+    Strict YAML (:func:`navkit.io.load_yaml`): a key given twice, a binary file or a folder is
+    refused rather than read with the last value winning.
+    """
+    from navkit.io import load_yaml
 
     p = Path(path)
-    try:
-        text = p.read_text()
-    except OSError as e:
-        raise ConfigError(f"{p}: cannot read scenario file ({e.strerror})") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as e:
-        raise ConfigError(f"{p}: not valid YAML ({str(e).splitlines()[0]})") from None
+    data = load_yaml(p, "scenario file")
     if data is None:
         raise ConfigError(f"{p}: the file is empty")
     return scenario_from_dict(data, where=str(p))

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from navkit.cli import nonnegative_int, positive_int
+
 ALGOS = ("pathrl", "ppo", "sac", "psd")
 
 
@@ -24,9 +26,11 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=None,
         help="YAML file or bundled config name (e.g. quick, sensor_frames, no_straight, speed_0.2)",
     )
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=nonnegative_int, default=0, help="training seed (>= 0)")
     p.add_argument("--out", default=None, help="output folder (default runs/<algo>)")
-    p.add_argument("--steps", type=int, default=None, help="override the total env steps")
+    p.add_argument(
+        "--steps", type=positive_int, default=None, help="override the total env steps (>= 1)"
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--no-resume",
@@ -47,6 +51,11 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    from navkit.io import check_output_dir
+
+    # the output folder is checked before torch is imported or a config is read; the
+    # trainer makes it once every other input has been accepted
+    args.out = str(check_output_dir(args.out or f"runs/{args.algo}", "--out", create=False))
     if args.algo != "pathrl":
         from navkit.learned.velocity_train import run_velocity_train
 
@@ -58,14 +67,14 @@ def run_train(args: argparse.Namespace) -> int:
     from navkit.learned.train import load_config, train
 
     cfg = load_config(args.config)
-    if args.steps:
+    if args.steps is not None:
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, total_env_steps=args.steps))
     if args.no_progress:
         cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, progress_bar=False))
     path = train(
         cfg,
         seed=args.seed,
-        out_dir=args.out or "runs/pathrl",
+        out_dir=args.out,
         resume=not args.no_resume,
         init_from=args.init_from,
     )

@@ -88,8 +88,41 @@ def test_bad_yaml_is_one_clear_error(tmp_path):
     p.write_text("arena: [1, 2\nrobots: {")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_scenario(p)
-    with pytest.raises(ConfigError, match="cannot read"):
+    with pytest.raises(ConfigError, match=r"missing\.yaml' does not exist"):
         load_scenario(tmp_path / "missing.yaml")
+    with pytest.raises(ConfigError, match="is a directory"):
+        load_scenario(tmp_path)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(bytes(range(256)))
+    with pytest.raises(ConfigError, match=r"not .*text file"):
+        load_scenario(binary)
+
+
+def test_duplicate_key_is_refused_not_last_wins(tmp_path):
+    """PyYAML keeps the last of two equal keys; a scenario file must not."""
+    good = make_scenario("static4", 3)
+    path = tmp_path / "s.yaml"
+    save_scenario(good, path)
+    text = path.read_text()
+    assert load_scenario(path) == good
+    path.write_text(text + "time_limit: 5.0\n")  # time_limit is already in the file
+    with pytest.raises(ConfigError, match=r"duplicate key 'time_limit' \(first on line \d+\)"):
+        load_scenario(path)
+
+
+@pytest.mark.parametrize(
+    ("key", "value", "needle"),
+    [
+        ("time_limit", 1e12, "time_limit: must be in"),
+        ("time_limit", 0.0, "time_limit: must be in"),
+        ("arena", [1e6, 10.0], "arena: width and height must be at most"),
+    ],
+)
+def test_out_of_range_scene_values_are_refused(tmp_path, key, value, needle):
+    data = make_scenario("empty", 0).to_dict()
+    data[key] = value
+    with pytest.raises(ConfigError, match=needle):
+        scenario_from_dict(data)
 
 
 @pytest.mark.parametrize("family", sorted(FAMILIES))
