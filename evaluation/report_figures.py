@@ -1,0 +1,219 @@
+"""The report's figures: the speed-robustness plot, the trajectory figures (every method on
+the same seeds) and the failure gallery (failed episodes replayed deterministically to PNG,
+grouped by cause)."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from navkit.evaluation.manifest import resolve_variant
+from navkit.evaluation.report_experiments import Availability, TableSpec, _metric_specs
+from navkit.evaluation.store import ERROR_OUTCOME
+from navkit.evaluation.tables import build_table
+
+CAUSES = {
+    "collision_static": "static collision",
+    "collision_pedestrian": "pedestrian collision",
+    "collision_robot": "robot collision",
+    "timeout": "timeout",
+    "planner_error": "planner failure",
+    "invalid_command": "planner failure",
+    ERROR_OUTCOME: "planner failure",
+}
+
+
+def speed_figure(
+    rows: list[dict[str, Any]],
+    models: dict[str, str],
+    scenarios: Sequence[str],
+    speeds: Sequence[float],
+    out: Path,
+) -> list[dict[str, Any]]:
+    """SUCC and CUR against the maximum speed; returns the plotted numbers."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    label_of = {v: k for k, v in models.items()}
+    variants = [f"{s}@max_speed={v:g}" for s in scenarios for v in speeds]
+    table = build_table(
+        rows, scenarios=variants, planners=list(models.values()), metrics=_metric_specs(("CUR",))
+    )
+    pts = []
+    for r in table.rows:
+        base, _, opt = r.scenario.partition("@max_speed=")
+        pts.append(
+            {
+                "method": label_of.get(r.planner, r.planner),
+                "scenario": base,
+                "max_speed": float(opt),
+                "n": r.n,
+                "succ": r.succ.estimate,
+                "succ_low": r.succ.low,
+                "succ_high": r.succ.high,
+                "cur": r.metrics["CUR"].estimate,
+                "cur_low": r.metrics["CUR"].low,
+                "cur_high": r.metrics["CUR"].high,
+            }
+        )
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.6), dpi=100)
+    for (m, s), style in zip(
+        sorted({(p["method"], p["scenario"]) for p in pts}),
+        ["-o", "--s", "-^", "--v", "-D", "--x", "-+", "--*"] * 4,
+        strict=False,
+    ):
+        ps = sorted(
+            (p for p in pts if p["method"] == m and p["scenario"] == s),
+            key=lambda p: p["max_speed"],
+        )
+        x = [p["max_speed"] for p in ps]
+        tag = "static" if s.startswith("static") else "magent"
+        for ax, k in zip(axes, ("succ", "cur"), strict=True):
+            y = [p[k] for p in ps]
+            err = [
+                [max(0.0, p[k] - p[f"{k}_low"]) if math.isfinite(p[k]) else 0 for p in ps],
+                [max(0.0, p[f"{k}_high"] - p[k]) if math.isfinite(p[k]) else 0 for p in ps],
+            ]
+            ax.errorbar(x, y, yerr=err, fmt=style, capsize=2, label=f"{m}-{tag}")
+    for ax, t in zip(axes, ("SUCC (Wilson 95 %)", "CUR [1/m] (bootstrap 95 %)"), strict=True):
+        ax.set_xlabel("maximum speed at test [m/s]")
+        ax.set_title(t, fontsize=9)
+        ax.grid(alpha=0.3)
+    if pts:
+        axes[1].legend(fontsize=7)
+    else:
+        for ax in axes:
+            ax.text(0.5, 0.5, "not available", ha="center", transform=ax.transAxes)
+    fig.tight_layout()
+    fig.savefig(out)
+    plt.close(fig)
+    return pts
+
+
+def _replay(
+    spec: str, follower: str, scenario: str, seed: int, stop_on_collision: bool
+) -> tuple[Any, list[Any]]:
+    from navkit.registry import make_follower, make_planner
+    from navkit.sim import run_episode
+
+    sc = resolve_variant(scenario, seed)
+    p = make_planner(spec)
+    f = None if follower == "none" else make_follower(follower)
+    eps = run_episode(
+        sc,
+        p,
+        f,
+        seed,
+        stop_on_collision=stop_on_collision,
+        planner_id=spec,
+        follower_id=None if f is None else follower,
+    )
+    return sc, eps
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
+
+
+def trajectory_figures(
+    table: TableSpec, av: Availability, episodes_seeds: list[tuple[str, int]], out_dir: Path
+) -> list[tuple[str, int, str, str]]:
+    """One PNG per (scenario, seed, method): every method on the same seeds."""
+    from navkit.render import plot_episodes
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    made = []
+    for s, seed in episodes_seeds:
+        for label, spec in table.methods.items():
+            run = av.runs.get(spec)
+            if run is None:
+                continue
+            sc, eps = _replay(spec, run.follower, s, seed, True)
+            path = out_dir / f"{_safe(s)}_{seed}_{_safe(label)}.png"
+            outs = ", ".join(sorted({e.outcome.value for e in eps}))
+            plot_episodes(sc, eps, path, title=f"{s} seed {seed} - {label} - {outs}")
+            made.append((s, seed, label, path.name))
+    return made
+
+
+def failure_gallery(
+    rows: list[dict[str, Any]],
+    labels: dict[str, str],
+    gallery_max: int,
+    out_dir: Path,
+    stop_on_collision: dict[str, bool],
+) -> tuple[list[dict[str, Any]], int]:
+    """Replay failed episodes to PNG under ``out_dir/<cause>/``; returns the failure list
+    (with whether each replay reproduced the stored outcome) and the replay mismatches.
+    Images an earlier build left there that this one did not draw are removed, so the gallery
+    shows exactly the listed failures."""
+    from navkit.render import plot_episodes
+
+    failures: dict[tuple[str, int, int, str], list[dict[str, Any]]] = {}
+    for r in rows:
+        if not r["success"]:
+            failures.setdefault((r["planner"], r["seed"], r["episode"], r["scenario"]), []).append(
+                r
+            )
+    listed: list[dict[str, Any]] = []
+    shown: dict[tuple[str, str, str], int] = {}
+    mismatches = 0
+    drawn: set[Path] = set()
+    for (planner, seed, ep, scen), rs in sorted(failures.items()):
+        for r in rs:
+            cause = CAUSES.get(r["outcome"], r["outcome"])
+            listed.append(
+                {
+                    "cause": cause,
+                    "outcome": r["outcome"],
+                    "method": labels.get(planner, planner),
+                    "planner": planner,
+                    "follower": r["follower"],
+                    "scenario": scen,
+                    "seed": seed,
+                    "episode": ep,
+                    "robot": r["robot"],
+                    "image": "",
+                    "replay_matches": "",
+                }
+            )
+        cause = CAUSES.get(rs[0]["outcome"], rs[0]["outcome"])
+        k = (cause, planner, scen)
+        if shown.get(k, 0) >= gallery_max or rs[0]["outcome"] == ERROR_OUTCOME:
+            continue
+        shown[k] = shown.get(k, 0) + 1
+        sc, eps = _replay(
+            planner,
+            rs[0]["follower"],
+            scen,
+            seed,
+            stop_on_collision.get(planner + "|" + scen, True),
+        )
+        stored = {r["robot"]: r["outcome"] for r in rs}
+        ok = all(eps[i].outcome.value == o for i, o in stored.items() if i < len(eps))
+        mismatches += not ok
+        d = out_dir / _safe(cause.replace(" ", "_"))
+        d.mkdir(parents=True, exist_ok=True)
+        path = d / f"{_safe(labels.get(planner, planner))}_{_safe(scen)}_{seed}.png"
+        plot_episodes(
+            sc,
+            eps,
+            path,
+            title=f"{labels.get(planner, planner)} {scen} seed "
+            f"{seed}: {', '.join(sorted(set(stored.values())))}",
+        )
+        drawn.add(path)
+        for item in listed[-len(rs) :]:
+            item["image"] = str(path.relative_to(out_dir.parent))
+            item["replay_matches"] = ok
+    for stale in sorted(out_dir.glob("*/*.png")):
+        if stale not in drawn:
+            stale.unlink()
+    for d in out_dir.glob("*/"):
+        if d.is_dir() and not any(d.iterdir()):
+            d.rmdir()
+    return listed, mismatches

@@ -1,0 +1,293 @@
+"""The report page: each table in Markdown with the paper's value beside ours, the check of
+the paper's headline claims, and the assembly of ``README.md`` from the sections."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from navkit.evaluation.report_experiments import Availability, ReportConfig, TableSpec
+from navkit.evaluation.report_paper import LEARNED, SCEN_LABELS
+from navkit.evaluation.stats import Interval
+from navkit.evaluation.tables import ResultsTable, TableRow
+
+
+def _iv(row: TableRow, col: str) -> Interval:
+    return row.succ if col == "SUCC" else row.metrics[col]
+
+
+def _agree(iv: Interval, paper: float | None) -> str:
+    if paper is None or iv.n == 0 or not math.isfinite(iv.estimate):
+        return ""
+    if iv.low <= paper <= iv.high:
+        return "agrees"
+    return "ours higher" if iv.estimate > paper else "ours lower"
+
+
+def _digits(col: str) -> int:
+    return 4 if col == "dtheta" else 3
+
+
+def table_markdown(
+    spec: TableSpec, table: ResultsTable, av: Availability, counts_note: str = ""
+) -> tuple[str, list[str]]:
+    """Markdown with ours [95% CI] beside the paper's value, and the agreement list."""
+    hs = (
+        ["Scenario", "Method", "N"]
+        + [f"{c} ours [95% CI]" for c in spec.columns]
+        + [f"{c} paper" for c in spec.columns]
+    )
+    lines = ["| " + " | ".join(hs) + " |", "|" + "|".join("---" for _ in hs) + "|"]
+    verdicts: list[str] = []
+    have = {(r.scenario, r.planner): r for r in table.rows}
+    for s in spec.scenarios:
+        for label, pspec in spec.methods.items():
+            paper = spec.paper.get((s, label), {})
+            r = have.get((s, label))
+            if r is None:
+                if pspec not in av.runs and not paper:
+                    continue
+                why = av.missing.get(pspec) or av.missing_scenarios.get(s) or "no episodes"
+                cells = [SCEN_LABELS.get(s, s), label, "0"] + ["not available"] * len(spec.columns)
+                cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
+                lines.append("| " + " | ".join(cells) + " |")
+                if paper:
+                    # The reason is listed once under "Not available"; repeat only others.
+                    listed = pspec in av.missing
+                    verdicts.append(
+                        f"{label} on {s}: not available"
+                        + (" (see *Not available*)." if listed else f" ({why}).")
+                    )
+                continue
+            cells = [SCEN_LABELS.get(s, s), label, str(r.n)]
+            for c in spec.columns:
+                iv, d = _iv(r, c), _digits(c)
+                cells.append(
+                    "n/a"
+                    if iv.n == 0 or not math.isfinite(iv.estimate)
+                    else f"{iv.estimate:.{d}f} [{iv.low:.{d}f}, {iv.high:.{d}f}]"
+                )
+            cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
+            lines.append("| " + " | ".join(cells) + " |")
+            parts = []
+            for c in spec.columns:
+                if c in paper and c not in spec.not_comparable:
+                    v = _agree(_iv(r, c), paper[c])
+                    if v:
+                        parts.append(f"{c} {v}")
+            if parts:
+                verdicts.append(f"{label} on {s}: " + ", ".join(parts) + ".")
+    note = counts_note or spec.note
+    if note:
+        lines.append("")
+        lines.append(note)
+    return "\n".join(lines), verdicts
+
+
+def _fmt_paper(v: float | None, col: str) -> str:
+    if v is None:
+        return "-"
+    return f"{v:g}" if col == "NCOLL" else f"{v:.{_digits(col)}f}"
+
+
+def claims(tables: dict[str, ResultsTable]) -> list[str]:
+    """The paper's headline claims, checked on our numbers."""
+    out = []
+    t1 = tables.get("table1")
+    if t1 is not None:
+        by_s: dict[str, list[TableRow]] = {}
+        for r in t1.rows:
+            by_s.setdefault(r.scenario, []).append(r)
+        for col, name in (("CUR", "lowest CUR"),):
+            for s, rows in by_s.items():
+                vals = {
+                    r.planner: r.metrics[col].estimate
+                    for r in rows
+                    if math.isfinite(r.metrics[col].estimate) and r.planner in LEARNED
+                }
+                if "PathRL" in vals and len(vals) > 1:
+                    best = min(vals, key=lambda k: vals[k])
+                    ok = vals["PathRL"] <= vals[best]
+                    out.append(
+                        f"PathRL has the {name} of the DRL methods on {s}: "
+                        + (
+                            "yes"
+                            if ok
+                            else f"no ({best} {vals[best]:.3f} < PathRL {vals['PathRL']:.3f})"
+                        )
+                        + "."
+                    )
+    t2 = tables.get("table2")
+    if t2 is not None:
+        by_s2: dict[str, dict[str, float]] = {}
+        for r in t2.rows:
+            v = r.metrics["dtheta"].estimate
+            if math.isfinite(v) and r.planner in LEARNED:
+                by_s2.setdefault(r.scenario, {})[r.planner] = v
+        for s, vals in by_s2.items():
+            if "PathRL" in vals and len(vals) > 1:
+                best = min(vals, key=lambda k: vals[k])
+                out.append(
+                    f"PathRL has the lowest delta-theta of the DRL methods on {s}: "
+                    + ("yes" if vals["PathRL"] <= vals[best] else f"no ({best} is lower)")
+                    + "."
+                )
+    if not out:
+        out.append(
+            "No headline claim could be checked: PathRL or its comparators are not available."
+        )
+    return out
+
+
+def _trajectory_md(made: list[tuple[str, int, str, str]]) -> str:
+    if not made:
+        return ""
+    methods = list(dict.fromkeys(m for _, _, m, _ in made))
+    lines = [
+        "| scenario, seed | " + " | ".join(methods) + " |",
+        "|---|" + "|".join("---" for _ in methods) + "|",
+    ]
+    for s, seed in dict.fromkeys((s, seed) for s, seed, _, _ in made):
+        cells = []
+        for m in methods:
+            f = next((f for s2, sd, m2, f in made if (s2, sd, m2) == (s, seed, m)), None)
+            cells.append(f"![{m}](trajectories/{f})" if f else "-")
+        lines.append(f"| {s}, {seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _gallery_md(listed: list[dict[str, Any]], cap: int, mismatches: int) -> str:
+    if not listed:
+        return ""
+    counts: dict[tuple[str, str], int] = {}
+    for item in listed:
+        k = (item["cause"], item["method"])
+        counts[k] = counts.get(k, 0) + 1
+    causes = sorted({c for c, _ in counts})
+    methods = sorted({m for _, m in counts})
+    lines = [
+        f"Failed robot-episodes by cause (all {len(listed)} listed in `failures.csv`; at "
+        f"most {cap} replayed per cause x method x scenario, images under `failures/`). "
+        f"Replays that did not reproduce the stored outcome: {mismatches}.",
+        "",
+        "| cause | " + " | ".join(methods) + " |",
+        "|---|" + "|".join("---" for _ in methods) + "|",
+    ]
+    for c in causes:
+        lines.append(f"| {c} | " + " | ".join(str(counts.get((c, m), 0)) for m in methods) + " |")
+    imgs = list(dict.fromkeys(i["image"] for i in listed if i["image"]))[:24]
+    if imgs:
+        lines += ["", " ".join(f"![]({p})" for p in imgs)]
+    return "\n".join(lines)
+
+
+def _page(
+    cfg: ReportConfig,
+    av: Availability,
+    sections: list[str],
+    claim_lines: list[str],
+    timing: dict[str, Any],
+    prov: dict[str, Any],
+) -> str:
+    commit, dirty = prov["git"]
+    na = [f"- `{s}`: {why}" for s, why in av.missing.items()]
+    na += [f"- scenario `{s}`: {why}" for s, why in av.missing_scenarios.items()]
+    head = [
+        "# navkit: the PathRL paper's experiments, reproduced",
+        "",
+        "Generated by `make reports` (`python -m navkit.evaluation.reports`) from the "
+        "repository and its shipped checkpoints; every number below comes from the episode "
+        "stores it writes, and rerunning it with the same seeds and checkpoints gives the same "
+        "numbers.",
+        "",
+        f"- Episodes per scenario: {cfg.episodes} (speed sweep {timing['speed_episodes']} "
+        f"per point, long routes {timing['long_episodes']} per family); base seed {cfg.seed}; "
+        "every method runs the same seeds (paired).",
+        f"- Code: git {commit or 'unknown'}{' (uncommitted changes)' if dirty else ''}; "
+        f"navkit {prov['dependencies'].get('navkit')}; full versions and each planner's "
+        "config and checkpoint hashes in `provenance.json`.",
+        f"- Wall time of this run: {timing['total_wall_s']:.0f} s with {timing['workers']} "
+        "worker process(es) (`timing.json`; cached episodes are not rerun, so a second run "
+        "only redraws)."
+        + (
+            " Estimated from the stored episode times: "
+            + ", ".join(
+                f"{float(v) / 3600:.1f} h for `--episodes {k}`"
+                for k, v in timing["estimated_wall_s"].items()
+            )
+            + "."
+            if timing.get("estimated_wall_s")
+            else ""
+        ),
+        "- Intervals: SUCC Wilson 95 %; CUR, LEN, TIME, delta-theta over successful "
+        "episodes and NCOLL over all, BCa bootstrap 95 % of the mean. N counts "
+        "robot-episodes (agents8 has 8 robots per episode; its intervals treat them as "
+        "independent and are somewhat too narrow).",
+        "- Metrics as defined in `navkit.metrics`: CUR is the arc-length-weighted mean "
+        "absolute curvature of the driven path [1/m]; delta-theta the mean absolute change "
+        "of the front-wheel angle per 0.1 s step [rad]. The paper gives no formula for "
+        "either, so agreement in absolute value is not expected to be exact. LEN and TIME "
+        "average over successful episodes as in the paper; CUR and delta-theta do too here "
+        "(the paper's wording for CUR, 'at each episode', may mean all episodes).",
+        "",
+        "## Not available",
+        "",
+        *(na or ["Every method and scenario was available."]),
+        "",
+        "## Headline claims of the paper, checked",
+        "",
+        "Point estimates; the paired tests on the shared seeds are in `table1_pairwise.md` "
+        "and `table2_pairwise.md`.",
+        "",
+        *[f"- {c}" for c in claim_lines],
+        "",
+    ]
+    return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
+
+
+def table_section(spec: TableSpec, md: str, verdicts: list[str], pairwise: bool) -> str:
+    """One table's section: the Markdown table, the agreement list and its files."""
+    sec = [f"## {spec.title}", "", md, ""]
+    if verdicts:
+        sec += (
+            ["Against the paper (paper value inside our 95 % interval = agrees):", ""]
+            + [f"- {v}" for v in verdicts]
+            + [""]
+        )
+    sec.append(
+        f"Files: `{spec.id}.csv`, `{spec.id}.md`, `{spec.id}.tex`"
+        + (f", paired tests against PathRL `{spec.id}_pairwise.md`" if pairwise else "")
+        + "."
+    )
+    return "\n".join(sec)
+
+
+def speed_section(speeds: tuple[float, ...], speed_eps: int, missing: list[str]) -> str:
+    """The speed-robustness section (the figure and its CSV)."""
+    return "\n".join(
+        [
+            "## Speed robustness",
+            "",
+            "Models trained at 0.2 m/s, tested with the robot's maximum speed raised "
+            f"({', '.join(f'{v:g}' for v in speeds)} m/s) on the same scenes; "
+            f"{speed_eps} episodes per point. Each policy's outputs scale to the "
+            "tested maximum (planner option `speed_from_robot`: the velocity policies' "
+            "speed action and observed speed, PathRL's path speed), as the paper's "
+            "test; before session 7 they kept their 0.2 m/s and every curve was flat.",
+            "",
+            "![speed robustness](speed_robustness.png)",
+            "",
+            ("Not available: " + "; ".join(missing)) if missing else "",
+            "Numbers: `speed_robustness.csv`.",
+        ]
+    )
+
+
+def trajectory_section(traj_md: str) -> str:
+    return "## Trajectories (every method on the same seeds)\n\n" + (
+        traj_md or "No figures (no method available)."
+    )
+
+
+def gallery_section(gallery_md: str) -> str:
+    return "## Failure gallery\n\n" + (gallery_md or "No failures recorded.")
