@@ -125,6 +125,18 @@ def _strip_docstrings(tree: ast.AST) -> ast.AST:
     return tree
 
 
+def _tree_digest(tree: ast.AST) -> str:
+    """Digest of ``tree`` without its docstrings (removed in place)."""
+    return hashlib.sha256(ast.dump(_strip_docstrings(tree)).encode()).hexdigest()
+
+
+def source_digest(path: str | Path) -> str:
+    """SHA-256 of the syntax tree of the Python file ``path`` without docstrings (comments,
+    docstrings, blank lines and formatting do not change it)."""
+    p = Path(path)
+    return _tree_digest(ast.parse(p.read_bytes(), filename=str(p)))
+
+
 @functools.cache
 def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
     """(hash of the docstring-free syntax tree, navkit modules it refers to) of ``name``."""
@@ -132,6 +144,7 @@ def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
     if path is None:
         return "<missing>", ()
     tree = ast.parse(path.read_bytes(), filename=str(path))
+    digest = _tree_digest(tree)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     refs: set[str] = set()
     for node in ast.walk(tree):
@@ -150,7 +163,6 @@ def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
             m = _MODULE_STRING.match(node.value)
             if m:
                 refs.add(m.group(1))
-    digest = hashlib.sha256(ast.dump(_strip_docstrings(tree)).encode()).hexdigest()
     return digest, tuple(sorted(r for r in refs if r.startswith("navkit.")))
 
 

@@ -11,9 +11,12 @@ import time
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from navkit.evaluation.store import RobotResult, RunKey
+
+from navkit.planning import Planner
 
 
 def key_token(key: RunKey) -> str:
@@ -87,3 +90,18 @@ class FakeRunner:
 
     def robot_count(self, key: RunKey) -> int:
         return self.robots
+
+
+class BrokenPlanner(Planner):
+    """A planner whose construction fails the way a broken checkpoint does (a plain
+    ``RuntimeError``, not a :class:`~navkit.config.NavkitError`); registered by the
+    validation tests to check that ``navkit compare`` reports it in one line."""
+
+    def __init__(self, config: Any = None, **options: Any) -> None:
+        raise RuntimeError("checkpoint is truncated (test stand-in)")
+
+    def _reset(self, ctx: Any) -> None:  # pragma: no cover - never constructed
+        raise NotImplementedError
+
+    def _plan(self, obs: Any) -> Any:  # pragma: no cover - never constructed
+        raise NotImplementedError
