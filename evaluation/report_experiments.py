@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from navkit.evaluation.harness import EpisodeRunner, Executor, PlannerRun, run_harness
-from navkit.evaluation.manifest import build_manifest, resolve_variant
+from navkit.evaluation.manifest import build_manifest, validate_scenario
 from navkit.evaluation.provenance import collect_provenance
 from navkit.evaluation.report_paper import (
     LEARNED,
@@ -40,9 +40,9 @@ SPEED_MODELS: dict[str, str] = {
 variant ``family@max_speed=v``), not of its training speed."""
 SPEEDS = (0.2, 0.4, 0.6, 0.8)
 
-#: Ablation variants of PathRL. The ablation models were trained with the session-4 default's
-#: config (second-difference map) and one change, for its 74,070 env steps, so the reference
-#: row is that model (``sd74k``), not the current default (another action map).
+#: Ablation variants of PathRL. The ablation models were trained with the config of the
+#: second-difference-map model ``sd74k`` and one change, for its 74,070 env steps, so the
+#: reference row is that model, not the shipped default (another action map).
 ABLATION_FRAMES: dict[str, str] = {
     "path-based frames": "pathrl:checkpoint=sd74k",
     "sensor-based frames": "pathrl:checkpoint=sensor_frames",
@@ -53,23 +53,22 @@ ABLATION_REWARD: dict[str, str] = {
 }
 #: Our own ablation (not in the paper): how the action maps to the control points.
 ABLATION_ACTION_MAP: dict[str, str] = {
-    "PathRL, box map (session 2)": "pathrl:checkpoint=box",
+    "PathRL, box map": "pathrl:checkpoint=box",
     "PathRL, second-difference map": "pathrl:checkpoint=sd_final",
     "PathRL, second-difference map, 74k snapshot": "pathrl:checkpoint=sd74k",
     "PathRL, steering-relative map + arc extension, 110k": "pathrl:checkpoint=relative110k",
     "PathRL, same, fine-tuned: 0.75 m look-ahead, steering penalty": "pathrl:checkpoint=la45_ft",
-    "PathRL, same, continued on a static-weighted mix (default)": "pathrl",
+    "PathRL, same, continued on a static-weighted mix (shipped default)": "pathrl",
 }
 """The first two rows are the final checkpoints of two runs that differ only in the map; the
-third is a snapshot of the second run chosen on validation seeds (the session-4 default); the
-fourth (the session-5 default) is the final model of a run that differs from the second only
-in the map (steering-relative), the steering observation and the arc extension of its paths
-(110k env steps instead of 214k); the fifth (the session-6 default) fine-tunes the fourth for
-90k env steps under pure pursuit with a 0.75 m look-ahead, with the steering-change penalty and
-static24 in the scene mix; the sixth, the shipped default, continues the fifth's run for 87k
-env steps with static16 and static24 at 0.35 each of the mix. Each row runs with its own
-follower (``preferred_follower``: the fourth with the 0.75 m look-ahead chosen for it on
-validation seeds)."""
+third is a snapshot of the second run chosen on validation seeds; the fourth is the final
+model of a run that differs from the second only in the map (steering-relative), the steering
+observation and the arc extension of its paths (110k env steps instead of 214k); the fifth
+fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m look-ahead, with the
+steering-change penalty and static24 in the scene mix; the sixth, the shipped default,
+continues the fifth's run for 87k env steps with static16 and static24 at 0.35 each of the
+mix. Each row runs with its own follower (``preferred_follower``: the fourth with the 0.75 m
+look-ahead chosen for it on validation seeds)."""
 
 #: Ours, not the paper's method: the default policy with the host-side path shield
 #: (navkit.learned.shield), beside the policy alone and TEB (a classical planner that checks
@@ -189,10 +188,12 @@ def default_tables() -> tuple[TableSpec, ...]:
             "starts every path at the robot's current curvature (within 0.75 1/m), and its "
             "paths are continued past their end along their end curvature. The first four: "
             "same reward, curriculum and SAC settings, seed 0, pure pursuit in training. The "
-            "default fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m "
+            "fifth fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m "
             "look-ahead (instead of 0.45 m at 0.6 m/s), with a steering-change penalty of 40 per "
-            "rad and static24 in the scenes; the fourth runs here with that look-ahead too, "
-            "chosen for it on validation seeds. All trained here (see their model cards).",
+            "rad and static24 in the scenes; the shipped default continues that run for 87k env "
+            "steps with static16 and static24 at 0.35 each of the scene mix. The fourth runs "
+            "here with the 0.75 m look-ahead too, chosen for it on validation seeds. All trained "
+            "here (see their model cards in the documentation's *Models* page).",
         ),
         TableSpec(
             "table7",
@@ -207,7 +208,7 @@ def default_tables() -> tuple[TableSpec, ...]:
             "footprint comes within 0.1 m is replaced by the candidate (64 draws from the "
             "policy's Gaussian and a 27-action grid) the critic values most among those that "
             "stay clear. It is not the paper's method: the PathRL rows of Tables I-II are the "
-            "policy alone. Settings chosen on validation seeds (docs/NOTES.md, eighth session).",
+            "policy alone. Settings chosen on validation seeds (docs/NOTES.md, *The path shield*).",
         ),
     )
 
@@ -270,7 +271,7 @@ def check_availability(
         p.close()
     for sc in dict.fromkeys(scenarios):
         try:
-            resolve_variant(sc, 0)
+            validate_scenario(sc, 0)  # built as navkit run builds it, agents included
         except NavkitError as e:
             av.missing_scenarios[sc] = str(e).splitlines()[0]
     return av

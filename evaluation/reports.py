@@ -105,6 +105,7 @@ from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import ResultsTable, build_table, pairwise_tests, write_outputs
 
 from navkit.config import ConfigError, NavkitError
+from navkit.io import OutputPathError, check_output_dir
 
 __all__ = [
     "ABLATION_ACTION_MAP",
@@ -161,9 +162,14 @@ def build_reports(
     all_specs += list(cfg.speed_models.values())
     speed_variants = [f"{s}@max_speed={v:g}" for s in cfg.speed_scenarios for v in cfg.speeds]
     all_scen = [s for t in cfg.tables for s in t.scenarios] + speed_variants
+    for path, flag in ((out, "--out"), (cache, "--cache")):
+        check_output_dir(path, flag, create=False)
+    for name in ("main.sqlite", "long.sqlite"):
+        if (cache / name).is_dir():
+            raise OutputPathError(f"--cache {str(cache)!r}: {name} is a directory, not a store")
     av = check_availability(all_specs, all_scen, cfg.follower, cfg.skip)
-    out.mkdir(parents=True, exist_ok=True)
-    cache.mkdir(parents=True, exist_ok=True)
+    check_output_dir(out, "--out")
+    check_output_dir(cache, "--cache")
     runner_main = runner_main or CoreRunner(stop_on_collision=True)
     runner_long = runner_long or CoreRunner(stop_on_collision=False)
     logs: list[ExperimentLog] = []

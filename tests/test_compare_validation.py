@@ -180,3 +180,27 @@ def test_read_only_store_prints_its_table(tmp_path: Path) -> None:
     finally:
         for p in [out, *out.iterdir()]:
             p.chmod(0o755 if p.is_dir() else 0o644)
+
+
+def test_reports_check_scenes_and_output_paths_before_running(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``make reports``: a scene whose world cannot be built is listed as unavailable (not
+    run into error rows), and an --out or --cache that cannot be a folder is one line."""
+    from navkit.evaluation import reports as rp
+
+    scene = tmp_path / "crowd.yaml"
+    scene.write_text(UNKNOWN_AGENT)
+    av = rp.check_availability(["straight"], ["empty", str(scene)], None)
+    assert list(av.missing_scenarios) == [str(scene)]
+    assert "unknown model 'no_such_model'" in av.missing_scenarios[str(scene)]
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    for flag in ("--out", "--cache"):
+        other = "--cache" if flag == "--out" else "--out"
+        argv = ["--episodes", "1", "--no-progress", flag, str(a_file / "x")]
+        argv += [other, str(tmp_path / "ok")]
+        assert rp.main(argv) == 2
+        lines = capsys.readouterr().err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith(f"navkit: error: {flag} ")
+    assert not (tmp_path / "ok").exists()
