@@ -7,7 +7,7 @@ import math
 from typing import Any
 
 from navkit.evaluation.report_experiments import Availability, ReportConfig, TableSpec
-from navkit.evaluation.report_paper import LEARNED, SCEN_LABELS
+from navkit.evaluation.report_paper import PAPER_BY_TABLE, SCEN_LABELS, PaperCells
 from navkit.evaluation.stats import Interval
 from navkit.evaluation.tables import ResultsTable, TableRow
 
@@ -90,48 +90,122 @@ def _fmt_paper(v: float | None, col: str) -> str:
     return f"{v:g}" if col == "NCOLL" else f"{v:.{_digits(col)}f}"
 
 
-def claims(tables: dict[str, ResultsTable]) -> list[str]:
-    """The paper's headline claims, checked on our numbers."""
+#: The paper's claims the page opens with: (claim, table id, column, reference label, labels
+#: it is compared with, "high" or "low" is better). Each is checked per scenario on our point
+#: estimates and on the paper's own numbers.
+CLAIMS: tuple[tuple[str, str, str, str, tuple[str, ...], str], ...] = (
+    (
+        "PathRL has the highest success rate of the DRL methods (Table I)",
+        "table1",
+        "SUCC",
+        "PathRL",
+        ("PPO", "SAC", "PSD"),
+        "high",
+    ),
+    (
+        "PathRL drives the least curved paths of the DRL methods (Table I, CUR)",
+        "table1",
+        "CUR",
+        "PathRL",
+        ("PPO", "SAC", "PSD"),
+        "low",
+    ),
+    (
+        "PathRL steers the most smoothly of the DRL methods (Table II, delta-theta)",
+        "table2",
+        "dtheta",
+        "PathRL",
+        ("PPO", "SAC", "PSD"),
+        "low",
+    ),
+    (
+        "PathRL succeeds more often than TEB on long routes (Table III)",
+        "table3",
+        "SUCC",
+        "PathRL",
+        ("TEB",),
+        "high",
+    ),
+    (
+        "Path-based frames succeed more often than sensor-based frames (Table IV)",
+        "table4",
+        "SUCC",
+        "path-based frames",
+        ("sensor-based frames",),
+        "high",
+    ),
+    (
+        "The straightness reward lowers the curvature (Table V)",
+        "table5",
+        "CUR",
+        "PathRL",
+        ("PathRL w/o r_straight",),
+        "low",
+    ),
+)
+
+
+def _pick(vals: dict[str, float], better: str) -> str:
+    """The label with the best value (``better``: "high" or "low")."""
+    return (max if better == "high" else min)(vals, key=vals.__getitem__)
+
+
+def _value(row: TableRow, col: str) -> float:
+    return _iv(row, col).estimate
+
+
+def claims(
+    tables: dict[str, ResultsTable], paper: dict[str, PaperCells] | None = None
+) -> list[str]:
+    """The paper's claims (:data:`CLAIMS`), each checked per scenario on our point estimates
+    beside the paper's own numbers: one line per claim that could be checked."""
+    paper = PAPER_BY_TABLE if paper is None else paper
     out = []
-    t1 = tables.get("table1")
-    if t1 is not None:
-        by_s: dict[str, list[TableRow]] = {}
-        for r in t1.rows:
-            by_s.setdefault(r.scenario, []).append(r)
-        for col, name in (("CUR", "lowest CUR"),):
-            for s, rows in by_s.items():
-                vals = {
-                    r.planner: r.metrics[col].estimate
-                    for r in rows
-                    if math.isfinite(r.metrics[col].estimate) and r.planner in LEARNED
-                }
-                if "PathRL" in vals and len(vals) > 1:
-                    best = min(vals, key=lambda k: vals[k])
-                    ok = vals["PathRL"] <= vals[best]
-                    out.append(
-                        f"PathRL has the {name} of the DRL methods on {s}: "
-                        + (
-                            "yes"
-                            if ok
-                            else f"no ({best} {vals[best]:.3f} < PathRL {vals['PathRL']:.3f})"
-                        )
-                        + "."
-                    )
-    t2 = tables.get("table2")
-    if t2 is not None:
-        by_s2: dict[str, dict[str, float]] = {}
-        for r in t2.rows:
-            v = r.metrics["dtheta"].estimate
-            if math.isfinite(v) and r.planner in LEARNED:
-                by_s2.setdefault(r.scenario, {})[r.planner] = v
-        for s, vals in by_s2.items():
-            if "PathRL" in vals and len(vals) > 1:
-                best = min(vals, key=lambda k: vals[k])
-                out.append(
-                    f"PathRL has the lowest delta-theta of the DRL methods on {s}: "
-                    + ("yes" if vals["PathRL"] <= vals[best] else f"no ({best} is lower)")
-                    + "."
-                )
+    for claim, tid, col, ref, others, better in CLAIMS:
+        t = tables.get(tid)
+        if t is None:
+            continue
+        by_s: dict[str, dict[str, float]] = {}
+        for r in t.rows:
+            v = _value(r, col)
+            if math.isfinite(v):
+                by_s.setdefault(r.scenario, {})[r.planner] = v
+        cells = paper.get(tid, {})
+        d = _digits(col)
+        frags, held, paper_held, n, paper_n = [], 0, 0, 0, 0
+        for s, vals in by_s.items():
+            rivals = {k: v for k, v in vals.items() if k in others}
+            if ref not in vals or not rivals:
+                continue
+            best = _pick(rivals, better)
+            ok = vals[ref] >= vals[best] if better == "high" else vals[ref] <= vals[best]
+            n += 1
+            held += ok
+            pv = {k: cells[(s, k)][col] for k in (ref, *others) if col in cells.get((s, k), {})}
+            p_txt = ""
+            if ref in pv and len(pv) > 1:
+                p_rivals = {k: v for k, v in pv.items() if k != ref}
+                pb = _pick(p_rivals, better)
+                p_ok = pv[ref] >= pv[pb] if better == "high" else pv[ref] <= pv[pb]
+                paper_held += p_ok
+                paper_n += 1
+                p_txt = f"; paper {'yes' if p_ok else 'no'}"
+            frags.append(
+                f"{s} {'yes' if ok else 'no'} ({ref} {vals[ref]:.{d}f}, "
+                f"{best} {vals[best]:.{d}f}{p_txt})"
+            )
+        if n:
+            verdict = "holds" if held == n else ("does not hold" if held == 0 else "partly holds")
+            in_paper = (
+                f"the paper's own numbers show it on {paper_held} of {paper_n}"
+                if paper_n
+                else "the paper reports none of these scenarios"
+            )
+            out.append(
+                f"**{claim}**: {verdict} here, on {held} of {n} scenarios ({in_paper}): "
+                + "; ".join(frags)
+                + "."
+            )
     if not out:
         out.append(
             "No headline claim could be checked: PathRL or its comparators are not available."
@@ -200,6 +274,16 @@ def _page(
         "stores it writes, and rerunning it with the same seeds and checkpoints gives the same "
         "numbers.",
         "",
+        "## Which of the paper's claims hold here",
+        "",
+        "Each claim checked per scenario on our point estimates (yes/no), beside whether the "
+        "paper's own numbers show it; the intervals are in the tables below and the paired "
+        "tests on the shared seeds in `table1_pairwise.md` and `table2_pairwise.md`.",
+        "",
+        *[f"- {c}" for c in claim_lines],
+        "",
+        "## How these numbers were made",
+        "",
         f"- Episodes per scenario: {cfg.episodes} (speed sweep {timing['speed_episodes']} "
         f"per point, long routes {timing['long_episodes']} per family); base seed {cfg.seed}; "
         "every method runs the same seeds (paired).",
@@ -234,13 +318,6 @@ def _page(
         "",
         *(na or ["Every method and scenario was available."]),
         "",
-        "## Headline claims of the paper, checked",
-        "",
-        "Point estimates; the paired tests on the shared seeds are in `table1_pairwise.md` "
-        "and `table2_pairwise.md`.",
-        "",
-        *[f"- {c}" for c in claim_lines],
-        "",
     ]
     return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
 
@@ -273,7 +350,7 @@ def speed_section(speeds: tuple[float, ...], speed_eps: int, missing: list[str])
             f"{speed_eps} episodes per point. Each policy's outputs scale to the "
             "tested maximum (planner option `speed_from_robot`: the velocity policies' "
             "speed action and observed speed, PathRL's path speed), as the paper's "
-            "test; before session 7 they kept their 0.2 m/s and every curve was flat.",
+            "test.",
             "",
             "![speed robustness](speed_robustness.png)",
             "",

@@ -105,3 +105,12 @@ PAPER_TABLE5: PaperCells = {
         "TIME": 15.079,
     },
 }
+
+#: Table id -> the paper's cells (the report's tables VI and VII are ours, not the paper's).
+PAPER_BY_TABLE: dict[str, PaperCells] = {
+    "table1": PAPER_TABLE1,
+    "table2": PAPER_TABLE2,
+    "table3": PAPER_TABLE3,
+    "table4": PAPER_TABLE4,
+    "table5": PAPER_TABLE5,
+}
