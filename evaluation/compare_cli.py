@@ -24,7 +24,8 @@ cores this process may use is lowered to that count, with a note (episodes are C
 single-threaded: more processes only add memory). A store that cannot be written (read-only
 file or folder) is read: if every episode is stored its table is printed (and written where
 the folder allows), otherwise the command refuses with one line. Episodes that end in an
-error are not counted in the table; the command then says so and exits 1.
+error are not counted in the table; their tracebacks go to ``DIR/errors.log``, and the
+command says so and exits 1.
 
 ``--planners`` is a comma-separated list of planner specs; a spec's own options are also
 comma-separated (``teb:solver=ipopt,horizon=30``), so an item of the form ``key=value`` with
@@ -269,9 +270,9 @@ def report(
     args: argparse.Namespace,
     work: WorkPlan | None = None,
     write: bool = True,
-) -> list[dict[str, Any]]:
-    """Print the table and the paired tests; write CSV/Markdown/LaTeX (``write``). Returns
-    the rows the table was built from."""
+) -> tuple[list[dict[str, Any]], Path | None]:
+    """Print the table and the paired tests; write CSV/Markdown/LaTeX and the error log
+    (``write``). Returns the rows the table was built from and the error log written."""
     rows = manifest_rows(store, plan, work)
     scen, planners = list(plan.manifest.scenarios), [r.planner for r in plan.runs]
     table = build_table(
@@ -303,31 +304,60 @@ def report(
         "over all, bootstrap (BCa) intervals of the mean; N counts robot-episodes with a "
         "result (episodes that ended in an error are not counted)."
     )
+    log = None
     if write:
         try:
             written = write_outputs(table, pw, plan.out)
+            log = write_error_log(rows, plan.out)
         except OSError as e:
             raise OutputPathError(
                 f"--out {str(plan.out)!r}: cannot write the tables ({e.strerror or e})"
             ) from None
-        print("written: " + ", ".join(str(p) for p in written))
+        print("written: " + ", ".join(str(p) for p in [*written, *([log] if log else [])]))
     else:
         print(f"not written: --out {plan.out} is read-only", file=sys.stderr)
-    return rows
+    return rows, log
 
 
-def _error_note(rows: Sequence[dict[str, Any]]) -> str | None:
+ERRORS_NAME = "errors.log"
+"""Tracebacks of this run's episodes that ended in an error (absent when there are none)."""
+
+
+def _error_episodes(rows: Sequence[dict[str, Any]]) -> dict[tuple[Any, ...], dict[str, Any]]:
+    out: dict[tuple[Any, ...], dict[str, Any]] = {}
+    for r in rows:
+        if r["outcome"] == ERROR_OUTCOME:
+            out.setdefault((r["planner"], r["follower"], r["scenario"], r["seed"], r["episode"]), r)
+    return out
+
+
+def write_error_log(rows: Sequence[dict[str, Any]], out: Path) -> Path | None:
+    """Write ``out/errors.log`` (each error episode's key and traceback), or remove one an
+    earlier run left when this run has none; the path written, or None."""
+    path = out / ERRORS_NAME
+    errs = _error_episodes(rows)
+    if not errs:
+        path.unlink(missing_ok=True)
+        return None
+    parts = []
+    for (planner, follower, scenario, seed, episode), r in errs.items():
+        head = f"{planner} / {follower} on {scenario}, seed {seed}, episode {episode}:"
+        parts.append(head + "\n" + (r["error"] or "(no message)").rstrip() + "\n")
+    path.write_text("\n".join(parts))
+    return path
+
+
+def _error_note(rows: Sequence[dict[str, Any]], log: Path | None) -> str | None:
     """One line about the episodes that ended in an error (None: there are none)."""
-    errs = [r for r in rows if r["outcome"] == ERROR_OUTCOME]
+    errs = _error_episodes(rows)
     if not errs:
         return None
-    keys = {(r["planner"], r["scenario"], r["seed"], r["episode"]) for r in errs}
-    first = errs[0]
+    first = next(iter(errs.values()))
     last = ((first["error"] or "").strip().splitlines() or ["(no message)"])[-1]
     return (
-        f"navkit compare: {len(keys)} episode(s) ended in an error and are not counted in the "
+        f"navkit compare: {len(errs)} episode(s) ended in an error and are not counted in the "
         f"table (first: {first['planner']} on {first['scenario']} seed {first['seed']}: "
-        f"{last}); the same command runs them again"
+        f"{last}){f'; tracebacks in {log}' if log else ''}; the same command runs them again"
     )
 
 
@@ -371,7 +401,7 @@ def _print_summary(s: HarnessSummary, executor: str = "local") -> None:
 
 def _report_readonly(
     plan: ComparePlan, args: argparse.Namespace, runner: EpisodeRunner | None
-) -> list[dict[str, Any]]:
+) -> tuple[list[dict[str, Any]], Path | None]:
     """The table of a store this process cannot write; refused if episodes are missing."""
     path = plan.out / STORE_NAME
     with EpisodeStore(path, readonly=True) as store:
@@ -403,13 +433,13 @@ def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -
         kind = getattr(args, "executor", "local")
         workers = resolve_workers(args.workers, kind)
         if _store_readonly(plan.out):
-            rows = _report_readonly(plan, args, runner)
+            rows, log = _report_readonly(plan, args, runner)
         else:
             check_output_dir(plan.out, "--out", create=True)
             try:
                 store = EpisodeStore(plan.out / STORE_NAME)
             except StoreReadOnlyError:
-                rows = _report_readonly(plan, args, runner)
+                rows, log = _report_readonly(plan, args, runner)
             else:
                 with store:
                     summary = run_harness(
@@ -431,11 +461,11 @@ def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -
                         )
                         return 130
                     work = plan_work(plan.manifest, plan.runs, store, runner)
-                    rows = report(store, plan, args, work)
+                    rows, log = report(store, plan, args, work)
     except NavkitError as e:
         print(f"navkit: error: {e}", file=sys.stderr)
         return 2
-    note = _error_note(rows)
+    note = _error_note(rows, log)
     if note is not None:
         print(note, file=sys.stderr)
         return 1

@@ -104,6 +104,8 @@ def test_error_rows_are_not_done_and_not_counted(
     assert run_compare(cli_args(*argv), runner=crashing) == 1
     cap = capsys.readouterr()
     assert "2 episode(s) ended in an error and are not counted" in cap.err
+    log_text = (tmp_path / "errors.log").read_text()
+    assert log_text.count("fake planner crash on straight episode") == 2
     rows = list(csv.DictReader((tmp_path / "table.csv").open()))
     assert (rows[0]["n"], rows[0]["n_not_counted"]) == ("2", "2")
     assert "+2 not counted" in cap.out
@@ -115,6 +117,7 @@ def test_error_rows_are_not_done_and_not_counted(
     assert len(list(log.iterdir())) == 2  # only the two failed episodes ran again
     rows = list(csv.DictReader((tmp_path / "table.csv").open()))
     assert (rows[0]["n"], rows[0]["n_not_counted"]) == ("4", "0")
+    assert not (tmp_path / "errors.log").exists()  # the earlier run's log is not left behind
     with EpisodeStore(tmp_path / "episodes.sqlite", readonly=True) as st:
         assert st.count() == 4
         assert all(r["outcome"] != ERROR_OUTCOME for r in st.iter_rows())
