@@ -30,7 +30,7 @@ test: install
 	$(BIN)/pytest -q -n 2 --dist loadgroup
 
 test-all: install
-	$(BIN)/pytest -q -n 2 -m "slow or not slow"
+	HYPOTHESIS_PROFILE=long $(BIN)/pytest -q -n 2 -m "slow or not slow"
 
 lint: install
 	$(BIN)/ruff check . && $(BIN)/ruff format --check .

@@ -28,6 +28,9 @@ import numpy as np
 from navkit.config import ConfigError, require
 from navkit.geometry import EMPTY_CIRCLES, EMPTY_RECTS, FloatArray
 
+MAX_AGENT_SPEED = 10.0
+"""Fastest preferred speed of a scenario agent [m/s] (a sprinting pedestrian is about 7)."""
+
 
 @dataclass(frozen=True)
 class AgentSpec:
@@ -49,7 +52,16 @@ class AgentSpec:
     """Drawn and counted as a pedestrian or as a (non-controlled) robot."""
 
     def __post_init__(self) -> None:
-        require(self.speed >= 0, "speed", f"must be >= 0, got {self.speed}")
+        require(
+            self.model in AGENT_MODELS,
+            "model",
+            f"unknown model {self.model!r}; known models are {sorted(AGENT_MODELS)}",
+        )
+        require(
+            0 <= self.speed <= MAX_AGENT_SPEED,
+            "speed",
+            f"must be in [0, {MAX_AGENT_SPEED:g}] m/s, got {self.speed}",
+        )
         require(self.radius > 0, "radius", f"must be positive, got {self.radius}")
 
 

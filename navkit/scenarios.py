@@ -102,14 +102,23 @@ class Scenario:
         )
         require(self.goal_tolerance > 0, "goal_tolerance", "must be positive")
         require(len(self.robots) >= 1, "robots", "at least one robot is required")
+        size = max(w, h)
+
+        def inside(x: float, y: float) -> bool:
+            return 0.0 <= x <= w and 0.0 <= y <= h
+
         for i, c in enumerate(self.circles):
-            require(c[2] > 0, f"circles[{i}]", f"radius must be positive, got {c[2]}")
+            require(
+                0 < c[2] <= size, f"circles[{i}]", f"radius must be in (0, {size:g}], got {c[2]}"
+            )
+            require(inside(c[0], c[1]), f"circles[{i}]", f"centre {c[:2]} is outside the arena")
         for i, r in enumerate(self.rects):
             require(
-                r[2] > 0 and r[3] > 0,
+                0 < r[2] <= 2 * size and 0 < r[3] <= 2 * size,
                 f"rects[{i}]",
-                f"length and width must be positive, got {r[2]}, {r[3]}",
+                f"length and width must be in (0, {2 * size:g}], got {r[2]}, {r[3]}",
             )
+            require(inside(r[0], r[1]), f"rects[{i}]", f"centre {r[:2]} is outside the arena")
         from navkit.agents import AGENT_MODELS
 
         for model in self.agent_params:
@@ -132,6 +141,8 @@ class Scenario:
                         f"{_which_obstacle(box, circles, rects)}"
                     )
         for i, a in enumerate(self.agents):
+            for j, wp in enumerate(a.waypoints):
+                require(inside(*wp), f"agents[{i}].waypoints[{j}]", f"{wp} is outside the arena")
             where = f"agents[{i}].start"
             p = np.array(a.start, dtype=float)
             require(
