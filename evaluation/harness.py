@@ -321,11 +321,16 @@ def plan_work(
     hash_fn: Callable[[str], str] = getattr(runner, "scene_hash", None) or scene_hash
     scene_hashes = {fam: hash_fn(fam) for fam in manifest.scenarios}
     states = {(r.planner, r.follower): store.episode_states(r.planner, r.follower) for r in runs}
+    idents = {
+        (fam, i): EpisodeIdentity.of(scene_hashes[fam], r.provenance)
+        for fam in manifest.scenarios
+        for i, r in enumerate(runs)
+    }
     wp = WorkPlan([], 0, {}, {})
     for entry in manifest:
-        for r in runs:
+        for i, r in enumerate(runs):
             key = RunKey(r.planner, r.follower, entry.scenario, entry.seed, entry.episode)
-            ident = EpisodeIdentity.of(scene_hashes[entry.scenario], r.provenance)
+            ident = idents[(entry.scenario, i)]
             wp.identities[key] = ident
             old = states[(r.planner, r.follower)].get((entry.scenario, entry.seed, entry.episode))
             if old is not None and not old.error and old.identity == ident.identity:

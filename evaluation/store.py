@@ -35,6 +35,7 @@ be written (read-only file or folder) opens with ``readonly=True``: its table ca
 from __future__ import annotations
 
 import fcntl
+import functools
 import json
 import math
 import os
@@ -136,7 +137,7 @@ class EpisodeIdentity:
     config_hash: str
     code_hash: str
 
-    @property
+    @functools.cached_property
     def identity(self) -> str:
         """One hash over the three parts (the stored ``identity`` column)."""
         from navkit.evaluation.provenance import stable_hash
