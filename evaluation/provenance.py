@@ -70,7 +70,9 @@ CODE_EXCLUDED = (
     "navkit.render",
     "navkit.evaluation",
 )
-"""Modules (and packages) not followed by :func:`code_hash`: they do not change an episode."""
+"""Modules (and packages) not followed by :func:`code_hash`: they do not change an episode's
+numbers. The evaluation package runs episodes through the modules above and stores them; the
+run options it passes (``stop_on_collision``) are part of the configuration hash instead."""
 
 _MODULE_STRING = re.compile(r"^(navkit(?:\.[A-Za-z_]\w*)+)(?::[A-Za-z_][\w.]*)?$")
 
