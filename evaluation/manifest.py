@@ -129,11 +129,8 @@ def validate_scenario(name: str, seed: int) -> Any:
 
     A file is read as strict YAML (duplicate keys and binary files refused). Every problem is
     a :class:`~navkit.config.NavkitError` naming the scenario (one line)."""
-    from navkit.validate import check_scenario, load_scenario_strict
+    from navkit.validate import check_scenario
 
-    src = scene_source(name)
-    if src is not None:
-        load_scenario_strict(src)
     try:
         sc = resolve_variant(name, seed)
     except ConfigError:

@@ -7,39 +7,15 @@ agent groups. :func:`check_scenario` builds the world exactly as the first step 
 :func:`navkit.sim.run_episode` does, so a command that runs many episodes (``navkit
 compare``, ``make reports``) refuses such a scene up front instead of storing every one of
 its episodes as an error.
+
+Scenario files themselves are read strictly by :func:`navkit.scenarios.load_scenario`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from pathlib import Path
 from typing import Any
 
 from navkit.config import ConfigError, NavkitError
-
-
-def load_scenario_strict(path: str | Path) -> Any:
-    """Load the scenario YAML file ``path`` with :func:`navkit.io.load_yaml` (duplicate keys,
-    binary and non-UTF-8 files refused) and validate it; return the
-    :class:`~navkit.scenarios.Scenario`. Errors name the file."""
-    from navkit.io import load_yaml
-    from navkit.scenarios import scenario_from_dict
-
-    p = Path(path)
-    data = load_yaml(p, "scenario file")
-    if data is None:
-        raise ConfigError(f"scenario file {str(p)!r}: the file is empty")
-    if not isinstance(data, Mapping):
-        raise ConfigError(
-            f"scenario file {str(p)!r}: the top level must be a mapping of keys, "
-            f"got {type(data).__name__}"
-        )
-    try:
-        return scenario_from_dict(dict(data), where=str(p))
-    except NavkitError:
-        raise
-    except (TypeError, ValueError, OverflowError) as e:
-        raise ConfigError(f"scenario file {str(p)!r}: {type(e).__name__}: {e}") from None
 
 
 def check_scenario(scenario: Any, seed: int, where: str = "scenario") -> None:
@@ -57,4 +33,4 @@ def check_scenario(scenario: Any, seed: int, where: str = "scenario") -> None:
         raise ConfigError(f"{where}: cannot build the scene ({type(e).__name__}: {e})") from None
 
 
-__all__ = ["check_scenario", "load_scenario_strict"]
+__all__ = ["check_scenario"]
