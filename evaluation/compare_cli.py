@@ -528,7 +528,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     sub = parser.add_subparsers(dest="command", required=True)
     add_compare_parser(sub)
     args = parser.parse_args(["compare", *(sys.argv[1:] if argv is None else argv)])
-    return run_compare(args)
+    from navkit.cli import guarded
+
+    return guarded("navkit", lambda: run_compare(args), argv)
 
 
 if __name__ == "__main__":

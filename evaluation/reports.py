@@ -104,7 +104,7 @@ from navkit.evaluation.report_paper import (
 from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import ResultsTable, build_table, pairwise_tests, write_outputs
 
-from navkit.config import ConfigError, NavkitError
+from navkit.cli import guarded, nonnegative_int, positive_int
 from navkit.io import OutputPathError, check_output_dir
 
 __all__ = [
@@ -334,15 +334,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap = argparse.ArgumentParser(
         prog="python -m navkit.evaluation.reports", description=(__doc__ or "").split("\n\n")[0]
     )
-    ap.add_argument("--episodes", type=int, default=1000, help="episodes per scenario (1000)")
-    ap.add_argument("--speed-episodes", type=int, default=None)
-    ap.add_argument("--long-episodes", type=int, default=None)
-    ap.add_argument("--workers", type=int, default=None, help="default: all cores")
+    ap.add_argument(
+        "--episodes", type=positive_int, default=1000, help="episodes per scenario (1000)"
+    )
+    ap.add_argument("--speed-episodes", type=positive_int, default=None)
+    ap.add_argument("--long-episodes", type=positive_int, default=None)
+    ap.add_argument("--workers", type=positive_int, default=None, help="default: all cores")
     ap.add_argument("--out", default="reports")
     ap.add_argument("--cache", default="runs/reports")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=nonnegative_int, default=0)
     add_executor_arguments(ap)
-    ap.add_argument("--gallery-max", type=int, default=8)
+    ap.add_argument("--gallery-max", type=nonnegative_int, default=8)
     ap.add_argument(
         "--skip",
         default="",
@@ -350,10 +352,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     )
     ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
-    try:
+
+    def build() -> int:
         executor = executor_from_args(args)
-        if args.episodes < 1:
-            raise ConfigError(f"--episodes: must be >= 1, got {args.episodes}")
         cfg = ReportConfig(
             episodes=args.episodes,
             speed_episodes=args.speed_episodes,
@@ -362,26 +363,29 @@ def main(argv: Sequence[str] | None = None) -> int:
             gallery_max=args.gallery_max,
             skip=tuple(s for s in args.skip.split(",") if s),
         )
-        res = build_reports(
-            cfg,
-            Path(args.out),
-            Path(args.cache),
-            workers=args.workers,
-            progress=not args.no_progress,
-            executor=executor,
+        try:
+            res = build_reports(
+                cfg,
+                Path(args.out),
+                Path(args.cache),
+                workers=args.workers,
+                progress=not args.no_progress,
+                executor=executor,
+            )
+        except KeyboardInterrupt:
+            print(
+                "navkit: interrupted; finished episodes are cached, rerun to resume",
+                file=sys.stderr,
+            )
+            return 130
+        av = res["availability"]
+        print(
+            f"report written to {args.out}/README.md in {res['timing']['total_wall_s']:.0f} s; "
+            f"{len(av.missing)} planner spec(s) not available"
         )
-    except NavkitError as e:
-        print(f"navkit: error: {e}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("navkit: interrupted; finished episodes are cached, rerun to resume", file=sys.stderr)
-        return 130
-    av = res["availability"]
-    print(
-        f"report written to {args.out}/README.md in {res['timing']['total_wall_s']:.0f} s; "
-        f"{len(av.missing)} planner spec(s) not available"
-    )
-    return 0
+        return 0
+
+    return guarded("navkit", build, argv)
 
 
 if __name__ == "__main__":
