@@ -9,7 +9,7 @@ ADDRESS ?=
 SKIP    ?=
 EXTRAS  ?= dev
 
-.PHONY: install demo test test-all lint typecheck bench reports clean
+.PHONY: install demo test test-all lint typecheck bench reports docs clean
 
 $(BIN)/python:
 	$(PY) -m venv $(VENV)
@@ -43,6 +43,12 @@ bench: install
 
 reports: install
 	$(BIN)/python -m navkit.evaluation.reports --episodes $(EPISODES) --executor $(EXECUTOR) $(if $(ADDRESS),--address $(ADDRESS),) $(if $(WORKERS),--workers $(WORKERS),) $(if $(SKIP),--skip $(SKIP),)
+
+# The documentation site (docs/, mkdocs.yml) into site/; strict: a warning (a broken link, a
+# missing API reference) fails the build.
+docs: $(BIN)/python
+	$(BIN)/pip install -q -e ".[docs]"
+	NO_MKDOCS_2_WARNING=1 $(BIN)/mkdocs build --strict
 
 clean:
 	rm -rf $(VENV) .pytest_cache .mypy_cache .ruff_cache *.egg-info
