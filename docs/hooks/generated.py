@@ -23,6 +23,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import itertools
 import re
 import tempfile
 import textwrap
@@ -59,7 +60,7 @@ def _field_docs(cls: type) -> dict[str, str]:
         if not isinstance(body, ast.ClassDef):
             continue
         stmts = body.body
-        for a, b in zip(stmts, stmts[1:], strict=False):
+        for a, b in itertools.pairwise(stmts):
             if (
                 isinstance(a, ast.AnnAssign)
                 and isinstance(a.target, ast.Name)
@@ -85,9 +86,7 @@ def _option_table(cls: type) -> list[str]:
     docs = _field_docs(conf) if dataclasses.is_dataclass(conf) else {}
     lines = ["| option | default | type | meaning |", "|---|---|---|---|"]
     for name, default, tp in fields:
-        lines.append(
-            f"| `{name}` | `{default!r}` | `{_cell(tp)}` | {_cell(docs.get(name, ''))} |"
-        )
+        lines.append(f"| `{name}` | `{default!r}` | `{_cell(tp)}` | {_cell(docs.get(name, ''))} |")
     return lines
 
 
