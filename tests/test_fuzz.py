@@ -240,3 +240,55 @@ def test_any_run_command_line_runs_or_is_one_line(tmp_path_factory, monkeypatch,
     assert rc in (0, 2), err
     if rc == 2:
         assert err.strip(), "a refusal says why"
+
+
+@st.composite
+def compare_argvs(draw: st.DrawFn) -> list[str]:
+    argv = ["compare", "--no-progress", "--workers", "0", "--resamples", "100"]
+    weird = st.lists(st.sampled_from(["straight", "straight:speed=0.3", "nope", "", "s:x=1"]))
+    planners = draw(st.one_of(st.just(["straight"]), st.just(["straight"]), weird))
+    argv += ["--planners", ",".join(planners)]
+    odd_scenes = st.lists(st.sampled_from(["empty", "nofamily", "x.yaml", ""]), max_size=2)
+    scenes = draw(st.one_of(st.just(["empty"]), st.just(["empty"]), odd_scenes))
+    argv += ["--scenarios", ",".join(scenes)]
+    per_flag = {
+        "--episodes": st.sampled_from(["0", "-2", "1", "2", "x"]),
+        "--seed": st.one_of(st.sampled_from(["0", "7", "-1"]), FLAG_VALUES),
+        "--confidence": st.sampled_from(["0.9", "0.95", "1.5", "0", "nan", "x"]),
+        "--reference": st.sampled_from(["straight", "nope", ""]),
+        "--follower": st.sampled_from(["pure_pursuit", "mpc", "nope", "pure_pursuit:x=1"]),
+        "--out": st.sampled_from(["out", "afile/out", "afile"]),
+    }
+    for flag in draw(st.lists(st.sampled_from(sorted(per_flag)), max_size=2, unique=True)):
+        argv += [flag, draw(per_flag[flag])]
+    if "--out" not in argv:
+        argv += ["--out", "out"]
+    if "--episodes" not in argv:
+        argv += ["--episodes", "1"]
+    return argv
+
+
+@settings(
+    settings.get_profile(PROFILE),
+    max_examples=max(10, settings.get_profile(PROFILE).max_examples // 4),
+)
+@given(argv=compare_argvs())
+def test_any_compare_command_line_runs_or_is_one_line(tmp_path_factory, monkeypatch, argv):
+    """``navkit compare`` with any mix of flags: results, or one line with exit 2."""
+    cwd = tmp_path_factory.mktemp("cwd")
+    (cwd / "afile").write_text("")
+    monkeypatch.chdir(cwd)
+    import contextlib
+    import io
+
+    err = io.StringIO()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            rc = cli.main(argv)
+        except SystemExit as e:
+            rc = int(e.code or 0)
+    text = err.getvalue()
+    assert "Traceback" not in text
+    assert rc in (0, 2), text
+    if rc == 2:
+        assert text.strip()
