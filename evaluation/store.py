@@ -509,44 +509,19 @@ class EpisodeStore:
     def iter_rows(self, planners: Sequence[str] | None = None) -> Iterator[dict[str, Any]]:
         """Every row as a dict: key columns, outcome, success, error, ``metrics`` (dict),
         latency stats, ``latencies`` (float32 array [s]) and provenance fields."""
+        episode_cols = [c for c in _INSERT_COLUMNS if c != "provenance_id"]
+        provenance_cols = ["navkit_version", "git_commit", "config_hash", "checkpoint_hash"]
+        names = (*episode_cols, *provenance_cols)
         sql = (
-            "SELECT e.planner, e.follower, e.scenario, e.seed, e.episode, e.robot, e.outcome, "
-            "e.success, e.error, e.metrics, e.latency_mean, e.latency_p95, e.n_plans, "
-            "e.latencies, e.wall_s, e.finished_at, p.navkit_version, p.git_commit, "
-            "p.config_hash, p.checkpoint_hash, e.identity, e.scene_hash, e.code_hash "
-            "FROM episodes e JOIN provenance p ON "
-            "e.provenance_id = p.id"
+            "SELECT "
+            + ", ".join([*(f"e.{c}" for c in episode_cols), *(f"p.{c}" for c in provenance_cols)])
+            + " FROM episodes e JOIN provenance p ON e.provenance_id = p.id"
         )
         args: tuple[Any, ...] = ()
         if planners is not None:
             sql += f" WHERE e.planner IN ({','.join('?' * len(planners))})"
             args = tuple(planners)
         sql += " ORDER BY e.planner, e.follower, e.scenario, e.episode, e.seed, e.robot"
-        names = (
-            "planner",
-            "follower",
-            "scenario",
-            "seed",
-            "episode",
-            "robot",
-            "outcome",
-            "success",
-            "error",
-            "metrics",
-            "latency_mean",
-            "latency_p95",
-            "n_plans",
-            "latencies",
-            "wall_s",
-            "finished_at",
-            "navkit_version",
-            "git_commit",
-            "config_hash",
-            "checkpoint_hash",
-            "identity",
-            "scene_hash",
-            "code_hash",
-        )
         for row in self._conn.execute(sql, args):
             d = dict(zip(names, row, strict=True))
             d["success"] = bool(d["success"])

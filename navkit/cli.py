@@ -40,26 +40,26 @@ EXIT_PIPE = 128 + 13
 """Exit status when the reader of our output went away (as a process killed by SIGPIPE)."""
 
 
-def nonnegative_int(text: str) -> int:
-    """argparse type: an integer >= 0 (seeds)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
-    return v
+def _int_at_least(low: int, what: str) -> Callable[[str], int]:
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if v < low:
+            raise argparse.ArgumentTypeError(f"must be >= {low}, got {v}")
+        return v
+
+    parse.__name__ = what
+    parse.__doc__ = f"argparse type: an integer >= {low} ({what})."
+    return parse
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1 (step counts, episode counts, periods)."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
-    return v
+nonnegative_int = _int_at_least(0, "seeds")
+"""argparse type: an integer >= 0 (seeds)."""
+
+positive_int = _int_at_least(1, "step counts, episode counts, periods")
+"""argparse type: an integer >= 1 (step counts, episode counts, periods)."""
 
 
 def _cmd_list(args: argparse.Namespace) -> int:

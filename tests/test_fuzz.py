@@ -24,20 +24,14 @@ from navkit.registry import make_follower, make_planner
 from navkit.scenarios import Scenario, load_scenario, make_scenario
 from navkit.sim import run_episode
 
-settings.register_profile(
-    "ci",
-    max_examples=40,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
-)
-settings.register_profile(
-    "long",
-    max_examples=1500,
-    derandomize=True,
-    deadline=None,
-    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
-)
+for _name, _examples in (("ci", 40), ("long", 1500)):
+    settings.register_profile(
+        _name,
+        max_examples=_examples,
+        derandomize=True,
+        deadline=None,
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+    )
 PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
 
 MAX_STEPS = 15
