@@ -125,21 +125,24 @@ def test_head_on_pair_passes_on_the_right() -> None:
     assert y[:, 0].min() < -0.1 and y[:, 1].max() > 0.1  # each swerved to its right
 
 
-def test_plain_rvo2_overlaps_and_contact_guard_prevents_it() -> None:
-    """Without the safety margin and the contact guard (plain RVO2), the dense circle
-    overlaps (linearProgram3 must violate half-planes); the guard alone prevents it."""
+def test_margin_zero_is_plain_rvo2_and_the_default_margin_keeps_agents_apart() -> None:
+    """With ``safety_margin: 0`` (plain RVO2) the dense circle overlaps slightly where
+    linearProgram3 must violate half-planes, yet everyone arrives; the default 0.05 m
+    margin absorbs the violation: no overlap. Measured (seed 0): minimum gap -0.013 m
+    (margin 0) and +0.09 m (default); the last agent arrives after 20.2 s and 16.3 s."""
     ctx = AgentContext(bounds=(-6.0, -6.0, 6.0, 6.0))
     gaps = {}
-    for guard in (False, True):
-        g = _circle(jitter=0.05, seed=0, safety_margin=0.0, contact_guard=guard)
+    for margin in (0.0, 0.05):
+        g = _circle(jitter=0.05, seed=0, safety_margin=margin)
         gap = np.inf
-        for _ in range(250):
+        for _ in range(300):
             g.step(DT, ctx)
             gap = min(gap, _min_gap(g.positions, g.radii))
-        gaps[guard] = gap
+        gaps[margin] = gap
         assert g.infeasible_count > 0
-    assert gaps[False] < -0.005  # measured about -0.013 m
-    assert gaps[True] > -TOL
+        assert (np.hypot(*(g.positions - g.goals).T) < 0.1).all()
+    assert gaps[0.0] < -0.005
+    assert gaps[0.05] > 0.0
 
 
 def _obstacle_world() -> AgentContext:

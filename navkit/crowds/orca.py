@@ -32,18 +32,17 @@ every vertex convex, so this implementation omits RVO2's non-convex-vertex branc
 
 Two backends compute the same velocities bit for bit (tested):
 
-* ``backend="numba"`` (default): one compiled kernel (:func:`_nb_orca`) loops over the
-  agents; neighbour search by insertion as in RVO2's k-d tree query. About 0.1 ms per step
-  for 20 agents and 16 obstacles. Compiled once per install (about 8 s of CPU; the cache
-  lives in ``navkit/crowds/__pycache__``).
+* ``backend="numba"`` (default): compiled kernels (:func:`_nb_orca`): the agents'
+  neighbours for all agents first (:func:`nearest_neighbors`, a uniform grid rebuilt every
+  step, in place of RVO2's k-d tree), then per agent the obstacle lines (the edges and
+  discs near it from grids built once per obstacle set), the agent lines and the linear
+  programs. Cost grows linearly with the crowd at a fixed density; no ``n x n`` arrays.
+  Compiled once per install (the cache lives in ``navkit/crowds/__pycache__``).
 * ``backend="python"``: the reference. Neighbour search and all agent-agent and
   agent-robot half-planes are vectorised in numpy over all pairs, as is the obstacle
   proximity query; the obstacle half-planes and the linear programs are short sequential
   loops per agent in plain Python floats (numpy's per-call overhead is larger than these
   2-D operations). About 0.6 ms per step for the same scene.
-
-After either, an optional contact guard (``contact_guard``, not in RVO2) removes the
-remaining possibility of agent-agent overlap where the linear program was infeasible.
 
 Known limitation (shared with RVO2): an exactly mirror-symmetric crowd, e.g. agents evenly
 on a circle heading for their antipodes, keeps every agent's constraints symmetric about
@@ -103,13 +102,6 @@ class OrcaParams:
     """Added to every agent's radius [m] in the agent-agent and agent-robot velocity
     obstacles (a personal-space buffer; CrowdNav's ``safety_space``). Not added for static
     obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it."""
-    contact_guard: bool = True
-    """After ORCA, shorten the steps of agents that would still touch another agent within
-    the step (possible only where linearProgram3 had to violate a half-plane, or between
-    agents that are not each other's neighbours: feasible ORCA velocities are collision-free
-    for ``time_horizon`` >= ``dt``). Not part of RVO2; it makes agent-agent overlaps
-    impossible in dense jams. ``False``: plain RVO2 behaviour."""
-
     backend: Literal["numba", "python"] = "numba"
     """``numba``: the compiled kernel (default, about 10x faster); ``python``: the same
     algorithm in numpy and plain Python floats (the reference the tests compare with)."""
@@ -247,6 +239,195 @@ def _lp3(
     return rx, ry
 
 
+# -- uniform-grid buckets (neighbour and obstacle queries) --------------------------------
+# A grid is ``geom = (x0, y0, inv_cell, nx, ny)`` (origin [m], inverse cell size [1/m],
+# cells per axis) with two integer arrays ``start (nx*ny + 1)`` and ``items``: the objects
+# of cell ``c`` are ``items[start[c]:start[c + 1]]``, an object listed in every cell its
+# bounding box overlaps. The cell of a coordinate is ``floor((x - x0) * inv_cell)``
+# clamped to the grid, computed alike when bucketing and querying, so the cells of a square
+# hold every object whose bounding box meets it (callers test the distance, and sort).
+# These kernels live in this module on purpose: numba's cache of a compiled function is
+# keyed by its own file, so a callee in another module could go stale in the cache.
+MAX_CELLS_PER_OBJECT = 4
+"""Grids hold at most this many cells per object (and at least 16): the cell size is
+doubled until they do, so a grid stays small for a few objects spread far apart."""
+
+
+@njit(cache=True)
+def grid_geometry(
+    lo: FloatArray, hi: FloatArray, cell: float
+) -> tuple[float, float, float, int, int]:  # pragma: no cover - compiled
+    """``(x0, y0, inv_cell, nx, ny)`` of a grid with cells of at least ``cell`` [m] covering
+    the boxes ``[lo, hi]`` ``(K, 2)`` (K >= 1); at most ``max(16, 4 K)`` cells."""
+    k = lo.shape[0]
+    x0, y0 = lo[0, 0], lo[0, 1]
+    x1, y1 = hi[0, 0], hi[0, 1]
+    for i in range(1, k):
+        x0 = min(x0, lo[i, 0])
+        y0 = min(y0, lo[i, 1])
+        x1 = max(x1, hi[i, 0])
+        y1 = max(y1, hi[i, 1])
+    max_cells = max(16, MAX_CELLS_PER_OBJECT * k)
+    while True:
+        nx = int((x1 - x0) / cell) + 1
+        ny = int((y1 - y0) / cell) + 1
+        if nx * ny <= max_cells:
+            break
+        cell *= 2.0
+    return x0, y0, 1.0 / cell, nx, ny
+
+
+@njit(cache=True)
+def cell_index(x: float, x0: float, inv_cell: float, n: int) -> int:  # pragma: no cover
+    """The cell along one axis of coordinate ``x`` [m], clamped to ``0..n-1``."""
+    c = math.floor((x - x0) * inv_cell)
+    if c < 0.0:
+        return 0
+    if c > n - 1:
+        return n - 1
+    return int(c)
+
+
+@njit(cache=True)
+def bucket(
+    lo: FloatArray,
+    hi: FloatArray,
+    x0: float,
+    y0: float,
+    inv_cell: float,
+    nx: int,
+    ny: int,
+    start: np.ndarray,
+    items: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    """Fill ``start (nx*ny + 1)`` and ``items`` with the boxes ``[lo, hi]`` ``(K, 2)`` (a
+    counting sort, objects in index order within a cell); returns the number of entries.
+    ``items`` must hold them all (``K`` entries suffice for points); if it is too small,
+    nothing is written and the needed size is returned."""
+    n_cells = nx * ny
+    for c in range(n_cells + 1):
+        start[c] = 0
+    total = 0
+    for i in range(lo.shape[0]):
+        cx0 = cell_index(lo[i, 0], x0, inv_cell, nx)
+        cx1 = cell_index(hi[i, 0], x0, inv_cell, nx)
+        cy0 = cell_index(lo[i, 1], y0, inv_cell, ny)
+        cy1 = cell_index(hi[i, 1], y0, inv_cell, ny)
+        for cy in range(cy0, cy1 + 1):
+            for cx in range(cx0, cx1 + 1):
+                start[cy * nx + cx + 1] += 1
+                total += 1
+    if total > items.shape[0]:
+        return total
+    for c in range(n_cells):
+        start[c + 1] += start[c]
+    fill = start[:n_cells].copy()
+    for i in range(lo.shape[0]):
+        cx0 = cell_index(lo[i, 0], x0, inv_cell, nx)
+        cx1 = cell_index(hi[i, 0], x0, inv_cell, nx)
+        cy0 = cell_index(lo[i, 1], y0, inv_cell, ny)
+        cy1 = cell_index(hi[i, 1], y0, inv_cell, ny)
+        for cy in range(cy0, cy1 + 1):
+            for cx in range(cx0, cx1 + 1):
+                c = cy * nx + cx
+                items[fill[c]] = i
+                fill[c] += 1
+    return total
+
+
+def static_grid(
+    lo: FloatArray, hi: FloatArray, cell: float
+) -> tuple[FloatArray, np.ndarray, np.ndarray]:
+    """A grid of the boxes ``[lo, hi]`` ``(K, 2)`` with cells of at least ``cell`` [m]:
+    ``(geom (5,), start, items)`` (see the module docstring). Empty for ``K = 0``."""
+    lo = np.ascontiguousarray(lo, dtype=float).reshape(-1, 2)
+    hi = np.ascontiguousarray(hi, dtype=float).reshape(-1, 2)
+    if len(lo) == 0:
+        return (
+            np.array([0.0, 0.0, 1.0, 1.0, 1.0]),
+            np.zeros(2, dtype=np.int64),
+            np.zeros(0, np.int64),
+        )
+    x0, y0, inv, nx, ny = grid_geometry(lo, hi, float(cell))
+    start = np.zeros(nx * ny + 1, dtype=np.int64)
+    items = np.zeros(0, dtype=np.int64)
+    need = bucket(lo, hi, x0, y0, inv, nx, ny, start, items)
+    items = np.zeros(need, dtype=np.int64)
+    bucket(lo, hi, x0, y0, inv, nx, ny, start, items)
+    return np.array([x0, y0, inv, float(nx), float(ny)]), start, items
+
+
+@njit(cache=True)
+def nearest_neighbors(
+    pos: FloatArray, radius: float, k_max: int, nbr: np.ndarray, cnt: np.ndarray
+) -> None:  # pragma: no cover - compiled
+    """For each point of ``pos (n, 2)`` [m], the indices of the (up to) ``k_max`` nearest
+    other points closer than ``radius`` [m] (centre distance, strictly), nearest first
+    with ties to the lower index (the order of a stable sort by distance), into
+    ``nbr[i, :cnt[i]]`` (``nbr (n, >= k_max)``, ``cnt (n,)``).
+
+    The points are bucketed into cells of ``radius`` and copied in cell order, so the
+    candidates of a query are three contiguous runs (one per row of cells); they are
+    filtered without branches, then the few within ``radius`` are insertion-sorted."""
+    n = pos.shape[0]
+    if n == 0:
+        return
+    if k_max <= 0:
+        for i in range(n):
+            cnt[i] = 0
+        return
+    x0, y0, inv, nx, ny = grid_geometry(pos, pos, radius)
+    start = np.empty(nx * ny + 1, dtype=np.int64)
+    items = np.empty(n, dtype=np.int64)
+    bucket(pos, pos, x0, y0, inv, nx, ny, start, items)
+    sx = np.empty(n)
+    sy = np.empty(n)
+    for q in range(n):
+        sx[q] = pos[items[q], 0]
+        sy[q] = pos[items[q], 1]
+    r_sq = radius * radius
+    # The query square is widened by a hair so that rounding never drops a cell.
+    reach = radius * (1.0 + 1e-9) + 1e-9 * (1.0 + abs(x0) + abs(y0))
+    cand_d = np.empty(n)
+    cand_j = np.empty(n, dtype=np.int64)
+    dist = np.empty(k_max)
+    for i in range(n):
+        px, py = pos[i, 0], pos[i, 1]
+        gx0 = cell_index(px - reach, x0, inv, nx)
+        gx1 = cell_index(px + reach, x0, inv, nx)
+        gy0 = cell_index(py - reach, y0, inv, ny)
+        gy1 = cell_index(py + reach, y0, inv, ny)
+        m = 0
+        for gy in range(gy0, gy1 + 1):
+            for q in range(start[gy * nx + gx0], start[gy * nx + gx1 + 1]):
+                dx = sx[q] - px
+                dy = sy[q] - py
+                d2 = dx * dx + dy * dy
+                j = items[q]
+                cand_d[m] = d2
+                cand_j[m] = j
+                m += (d2 < r_sq) & (j != i)
+        k = 0
+        for c in range(m):
+            d2 = cand_d[c]
+            j = cand_j[c]
+            if k == k_max:
+                last = k - 1
+                if not (d2 < dist[last] or (d2 == dist[last] and j < nbr[i, last])):
+                    continue
+                p = last
+            else:
+                p = k
+                k += 1
+            while p > 0 and (d2 < dist[p - 1] or (d2 == dist[p - 1] and j < nbr[i, p - 1])):
+                dist[p] = dist[p - 1]
+                nbr[i, p] = nbr[i, p - 1]
+                p -= 1
+            dist[p] = d2
+            nbr[i, p] = j
+        cnt[i] = k
+
+
 # -- static obstacles ----------------------------------------------------------------------
 @dataclass
 class _Obstacles:
@@ -262,6 +443,15 @@ class _Obstacles:
     own unit direction, unit directions of the previous and next edge."""
     circles: FloatArray  # (M, 3)
     circle_rows: list[tuple[float, float, float]]
+    edge_grid: tuple[FloatArray, np.ndarray, np.ndarray]
+    """Grid buckets of the edges' bounding boxes (:func:`navkit.crowds.grid.static_grid`)."""
+    circle_grid: tuple[FloatArray, np.ndarray, np.ndarray]
+    """Grid buckets of the discs' bounding boxes."""
+
+
+OBSTACLE_CELL = 1.0
+"""Cell size [m] of the obstacle grids (about an agent's obstacle range, ``time_horizon_obst``
+times its speed plus its radius)."""
 
 
 def _build_obstacles(
@@ -306,6 +496,10 @@ def _build_obstacles(
         edges=[tuple(r) for r in rows.tolist()],
         circles=circles,
         circle_rows=[(c[0], c[1], c[2]) for c in circles.tolist()],
+        edge_grid=static_grid(np.minimum(a, b), np.maximum(a, b), OBSTACLE_CELL),
+        circle_grid=static_grid(
+            circles[:, :2] - circles[:, 2:3], circles[:, :2] + circles[:, 2:3], OBSTACLE_CELL
+        ),
     )
 
 
@@ -524,56 +718,8 @@ def _pair_lines(
     return out
 
 
-def _contact_guard(
-    pos: FloatArray, vel: FloatArray, rad: FloatArray, dt: float, iterations: int = 8
-) -> FloatArray:
-    """Scale velocities down so that no two agents come into contact during the step.
-
-    A pair conflicts if, moving with ``vel`` [m/s], the two discs touch within ``dt`` [s]
-    (or, if they already overlap, approach each other). Both velocities of a conflicting
-    pair are scaled by the fraction of the step until contact. After ``iterations`` such
-    rounds, agents still in conflict stop, round after round, until no conflict is left
-    (two agents that are apart and both stand still cannot touch, and each round stops at
-    least one more agent, so this ends contact-free). Scaling keeps every obstacle
-    half-plane satisfied (they all contain the zero velocity)."""
-    x, y = pos[:, 0], pos[:, 1]
-    dx = x[None, :] - x[:, None]
-    dy = y[None, :] - y[:, None]
-    comb = rad[:, None] + rad[None, :]
-    gap2 = dx * dx + dy * dy - comb * comb
-    apart = gap2 > 0.0
-    vx, vy = vel[:, 0], vel[:, 1]
-    s: FloatArray | None = None
-    n = len(pos)
-    for it in range(iterations + n + 1):
-        wx = vx[None, :] - vx[:, None]
-        wy = vy[None, :] - vy[:, None]
-        ww = wx * wx + wy * wy
-        dw = dx * wx + dy * wy  # self pairs: 0, never a conflict
-        inv_ww = 1.0 / np.maximum(ww, 1e-300)
-        t = np.clip(-dw * inv_ww, 0.0, dt)
-        closest = gap2 + t * (2.0 * dw + ww * t)  # min over [0, dt] of |d + w t|^2 - comb^2
-        conflict = np.where(apart, closest < 0.0, dw < 0.0)
-        if not conflict.any():
-            break
-        bad = conflict.any(axis=1)
-        if s is None:
-            s = np.ones(n)
-        if it < iterations:
-            disc = np.maximum(dw * dw - ww * gap2, 0.0)
-            t_c = np.where(apart, (-dw - np.sqrt(disc)) * inv_ww, 0.0)
-            f = np.where(conflict, np.clip(t_c / dt, 0.0, 1.0), 1.0).min(axis=1)
-            s = s * np.where(bad, f * (1.0 - 1e-6), 1.0)
-        else:
-            s[bad] = 0.0
-        vx, vy = vel[:, 0] * s, vel[:, 1] * s
-    if s is None:
-        return vel
-    return np.stack((vx, vy), axis=1)
-
-
 # -- compiled kernel (numba): the same algorithm, one agent at a time -------------------------
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb_lp1(
     lines: FloatArray, k: int, radius: float, optx: float, opty: float, direction_opt: bool
 ) -> tuple[bool, float, float]:  # pragma: no cover - compiled
@@ -612,7 +758,7 @@ def _nb_lp1(
     return True, px + t * dx, py + t * dy
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb_lp2(
     lines: FloatArray,
     n_lines: int,
@@ -684,7 +830,7 @@ def _nb_lp3(
     return rx, ry
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb_push(
     lines: FloatArray, n: int, x: float, y: float, dx: float, dy: float
 ) -> int:  # pragma: no cover - compiled
@@ -824,7 +970,7 @@ def _nb_edge_lines(
     return nl
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb_disc_line(
     lines: FloatArray,
     nl: int,
@@ -868,7 +1014,7 @@ def _nb_disc_line(
     return _nb_push(lines, nl, vx + ux, vy + uy, dx, dy)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nb_pair_line(
     lines: FloatArray,
     nl: int,
@@ -923,11 +1069,17 @@ def _nb_orca(
     rad: FloatArray,
     pref: FloatArray,
     vmax: FloatArray,
-    src_p: FloatArray,
-    src_v: FloatArray,
-    src_r: FloatArray,
+    rob_p: FloatArray,
+    rob_v: FloatArray,
+    rob_r: FloatArray,
     edges: FloatArray,
+    e_geom: FloatArray,
+    e_start: np.ndarray,
+    e_items: np.ndarray,
     circles: FloatArray,
+    c_geom: FloatArray,
+    c_start: np.ndarray,
+    c_items: np.ndarray,
     neighbor_dist: float,
     max_neighbors: int,
     inv_tau: float,
@@ -938,102 +1090,131 @@ def _nb_orca(
     out: FloatArray,
 ) -> int:  # pragma: no cover - compiled
     """New velocities ``out (n, 2)`` of all agents; returns how many needed linearProgram3.
-    ``src_*`` are the agents followed by the robots. Same order of lines as the Python
-    step (edges and discs nearest first, agents nearest first, then robots)."""
+    ``rob_*`` are the robots. Same lines in the same order as the Python step (edges and
+    discs nearest first, agents nearest first, then robots; ties: lower index), found
+    through grids: the obstacles' (``e_*``, ``c_*``, built once per obstacle set) and the
+    agents' (built here, cells of half ``neighbor_dist``)."""
     n = pos.shape[0]
-    n_src = src_p.shape[0]
+    n_rob = rob_p.shape[0]
     n_edges = edges.shape[0]
     n_disc = circles.shape[0]
     k_max = min(max_neighbors, n - 1)
-    cap = n_edges + n_disc + max(k_max, 0) + (n_src - n) + 1
+    cap = n_edges + n_disc + max(k_max, 0) + n_rob + 1
     lines = np.empty((cap, 4))
     proj = np.empty((cap, 4))
     buf_d = np.empty(max(n_edges, n_disc, k_max, 1))
     buf_j = np.empty(max(n_edges, n_disc, k_max, 1), dtype=np.int64)
+    seen_e = np.full(n_edges, -1, dtype=np.int64)
+    seen_c = np.full(n_disc, -1, dtype=np.int64)
     n_inf = 0
-    nd_sq = neighbor_dist * neighbor_dist
+    # Agent neighbours (RVO2's computeNeighbors), all agents at once.
+    k_nb = max(k_max, 0)
+    nbr = np.empty((n, max(k_nb, 1)), dtype=np.int64)
+    cnt = np.empty(n, dtype=np.int64)
+    nearest_neighbors(pos, neighbor_dist, k_nb, nbr, cnt)
+    ex0, ey0, e_inv, enx, eny = e_geom[0], e_geom[1], e_geom[2], int(e_geom[3]), int(e_geom[4])
+    cx0, cy0, c_inv, cnx, cny = c_geom[0], c_geom[1], c_geom[2], int(c_geom[3]), int(c_geom[4])
     for i in range(n):
         px, py = pos[i, 0], pos[i, 1]
         vx, vy = vel[i, 0], vel[i, 1]
         r = rad[i]
         rng = tau_o * vmax[i] + r
         rng_sq = rng * rng
+        reach = rng * (1.0 + 1e-9) + 1e-9
         # Polygon edges: visible and within range, nearest first (ties: lower index).
         k = 0
-        for e in range(n_edges):
-            ax, ay = edges[e, 0], edges[e, 1]
-            abx, aby = edges[e, 2] - ax, edges[e, 3] - ay
-            apx, apy = px - ax, py - ay
-            if apx * aby - apy * abx <= 0.0:
-                continue
-            s = (apx * abx + apy * aby) / (abx * abx + aby * aby)
-            s = min(max(s, 0.0), 1.0)
-            qx, qy = apx - s * abx, apy - s * aby
-            d2 = qx * qx + qy * qy
-            if not d2 < rng_sq:
-                continue
-            q = k
-            while q > 0 and d2 < buf_d[q - 1]:
-                buf_d[q] = buf_d[q - 1]
-                buf_j[q] = buf_j[q - 1]
-                q -= 1
-            buf_d[q] = d2
-            buf_j[q] = e
-            k += 1
+        if n_edges:
+            gx0 = cell_index(px - reach, ex0, e_inv, enx)
+            gx1 = cell_index(px + reach, ex0, e_inv, enx)
+            gy0 = cell_index(py - reach, ey0, e_inv, eny)
+            gy1 = cell_index(py + reach, ey0, e_inv, eny)
+            for gy in range(gy0, gy1 + 1):
+                for gx in range(gx0, gx1 + 1):
+                    cell = gy * enx + gx
+                    for q in range(e_start[cell], e_start[cell + 1]):
+                        e = e_items[q]
+                        if seen_e[e] == i:
+                            continue
+                        seen_e[e] = i
+                        ax, ay = edges[e, 0], edges[e, 1]
+                        abx, aby = edges[e, 2] - ax, edges[e, 3] - ay
+                        apx, apy = px - ax, py - ay
+                        if apx * aby - apy * abx <= 0.0:
+                            continue
+                        s = (apx * abx + apy * aby) / (abx * abx + aby * aby)
+                        s = min(max(s, 0.0), 1.0)
+                        qx, qy = apx - s * abx, apy - s * aby
+                        d2 = qx * qx + qy * qy
+                        if not d2 < rng_sq:
+                            continue
+                        # Insert (d2, e) into the sorted buffers (nearest first, ties: lower index).
+                        if k == n_edges:
+                            if not (d2 < buf_d[k - 1] or (d2 == buf_d[k - 1] and e < buf_j[k - 1])):
+                                continue
+                            p = k - 1
+                        else:
+                            p = k
+                            k += 1
+                        while p > 0 and (
+                            d2 < buf_d[p - 1] or (d2 == buf_d[p - 1] and e < buf_j[p - 1])
+                        ):
+                            buf_d[p] = buf_d[p - 1]
+                            buf_j[p] = buf_j[p - 1]
+                            p -= 1
+                        buf_d[p] = d2
+                        buf_j[p] = e
         nl = _nb_edge_lines(lines, 0, edges, buf_j, k, px, py, vx, vy, r, inv_to)
         # Discs within range, nearest surface first.
         k = 0
-        for c in range(n_disc):
-            ddx, ddy = px - circles[c, 0], py - circles[c, 1]
-            dc = math.sqrt(ddx * ddx + ddy * ddy) - circles[c, 2]
-            if not dc < rng:
-                continue
-            q = k
-            while q > 0 and dc < buf_d[q - 1]:
-                buf_d[q] = buf_d[q - 1]
-                buf_j[q] = buf_j[q - 1]
-                q -= 1
-            buf_d[q] = dc
-            buf_j[q] = c
-            k += 1
+        if n_disc:
+            gx0 = cell_index(px - reach, cx0, c_inv, cnx)
+            gx1 = cell_index(px + reach, cx0, c_inv, cnx)
+            gy0 = cell_index(py - reach, cy0, c_inv, cny)
+            gy1 = cell_index(py + reach, cy0, c_inv, cny)
+            for gy in range(gy0, gy1 + 1):
+                for gx in range(gx0, gx1 + 1):
+                    cell = gy * cnx + gx
+                    for q in range(c_start[cell], c_start[cell + 1]):
+                        c = c_items[q]
+                        if seen_c[c] == i:
+                            continue
+                        seen_c[c] = i
+                        ddx, ddy = px - circles[c, 0], py - circles[c, 1]
+                        dc = math.sqrt(ddx * ddx + ddy * ddy) - circles[c, 2]
+                        if not dc < rng:
+                            continue
+                        # Insert (dc, c) into the sorted buffers (nearest first, ties: lower index).
+                        if k == n_disc:
+                            if not (dc < buf_d[k - 1] or (dc == buf_d[k - 1] and c < buf_j[k - 1])):
+                                continue
+                            p = k - 1
+                        else:
+                            p = k
+                            k += 1
+                        while p > 0 and (
+                            dc < buf_d[p - 1] or (dc == buf_d[p - 1] and c < buf_j[p - 1])
+                        ):
+                            buf_d[p] = buf_d[p - 1]
+                            buf_j[p] = buf_j[p - 1]
+                            p -= 1
+                        buf_d[p] = dc
+                        buf_j[p] = c
         for q in range(k):
             c = buf_j[q]
             nl = _nb_disc_line(
                 lines, nl, px, py, vx, vy, r, circles[c, 0], circles[c, 1], circles[c, 2], inv_to
             )
         n_obst = nl
-        # Agents: the nearest max_neighbors within neighbor_dist (ties: lower index).
-        k = 0
-        for j in range(n):
-            if j == i:
-                continue
-            rx, ry = src_p[j, 0] - px, src_p[j, 1] - py
-            d2 = rx * rx + ry * ry
-            if not d2 < nd_sq or k_max <= 0:
-                continue
-            if k == k_max:
-                if not d2 < buf_d[k - 1]:
-                    continue
-                q = k - 1
-            else:
-                q = k
-                k += 1
-            while q > 0 and d2 < buf_d[q - 1]:
-                buf_d[q] = buf_d[q - 1]
-                buf_j[q] = buf_j[q - 1]
-                q -= 1
-            buf_d[q] = d2
-            buf_j[q] = j
-        for q in range(k):
-            j = buf_j[q]
+        for q in range(cnt[i]):
+            j = nbr[i, q]
             nl = _nb_pair_line(
                 lines,
                 nl,
-                src_p[j, 0] - px,
-                src_p[j, 1] - py,
-                vx - src_v[j, 0],
-                vy - src_v[j, 1],
-                r + src_r[j] + 2.0 * margin,
+                pos[j, 0] - px,
+                pos[j, 1] - py,
+                vx - vel[j, 0],
+                vy - vel[j, 1],
+                r + rad[j] + 2.0 * margin,
                 vx,
                 vy,
                 0.5,
@@ -1042,19 +1223,19 @@ def _nb_orca(
                 1.0 if j > i else -1.0,
             )
         # Robots: all within neighbor_dist of their disc, full responsibility.
-        for j in range(n, n_src):
-            rx, ry = src_p[j, 0] - px, src_p[j, 1] - py
-            reach = neighbor_dist + src_r[j]
-            if not rx * rx + ry * ry < reach * reach:
+        for j in range(n_rob):
+            rx, ry = rob_p[j, 0] - px, rob_p[j, 1] - py
+            reach_r = neighbor_dist + rob_r[j]
+            if not rx * rx + ry * ry < reach_r * reach_r:
                 continue
             nl = _nb_pair_line(
                 lines,
                 nl,
                 rx,
                 ry,
-                vx - src_v[j, 0],
-                vy - src_v[j, 1],
-                r + src_r[j] + 2.0 * margin,
+                vx - rob_v[j, 0],
+                vy - rob_v[j, 1],
+                r + rob_r[j] + 2.0 * margin,
                 vx,
                 vy,
                 1.0,
@@ -1069,6 +1250,51 @@ def _nb_orca(
         out[i, 0] = ox
         out[i, 1] = oy
     return n_inf
+
+
+@njit(cache=True)
+def _nb_prepare(
+    pos: FloatArray,
+    goals: FloatArray,
+    speeds: FloatArray,
+    max_speed: float,
+    dt: float,
+    pref: FloatArray,
+    vmax: FloatArray,
+) -> None:  # pragma: no cover - compiled
+    """:meth:`OrcaAgents.preferred_velocities_dt` into ``pref`` and the speed limits into
+    ``vmax`` (``max_speed`` < 0: each agent's preferred speed), the same operations."""
+    for i in range(pos.shape[0]):
+        dx, dy = goals[i, 0] - pos[i, 0], goals[i, 1] - pos[i, 1]
+        dist = math.hypot(dx, dy)
+        if dist > 1e-12:
+            f = min(speeds[i], dist / dt) / dist
+        else:
+            f = 0.0
+        pref[i, 0] = dx * f
+        pref[i, 1] = dy * f
+        vmax[i] = max(speeds[i] if max_speed < 0.0 else max_speed, 1e-9)
+
+
+@njit(cache=True)
+def _nb_advance(
+    pos: FloatArray, vel: FloatArray, goals: FloatArray, dt: float, tol: float, out: FloatArray
+) -> int:  # pragma: no cover - compiled
+    """``out = pos + vel * dt``; returns how many agents end within (a hair over) ``tol``
+    [m] of their goal (``update_goals`` is needed only then)."""
+    near = 0
+    tol_wide = tol * (1.0 + 1e-9) + 1e-12
+    for i in range(pos.shape[0]):
+        x = pos[i, 0] + vel[i, 0] * dt
+        y = pos[i, 1] + vel[i, 1] * dt
+        out[i, 0] = x
+        out[i, 1] = y
+        if math.hypot(goals[i, 0] - x, goals[i, 1] - y) < tol_wide:
+            near += 1
+    return near
+
+
+_NO_ROBOTS = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
 
 
 class OrcaAgents(AgentGroup):
@@ -1231,54 +1457,93 @@ class OrcaAgents(AgentGroup):
         if n == 0:
             return
         prm = self.params
+        oth = ctx.others
+        m = len(oth.radii) if prm.react_to_others else 0
+        if m:
+            rob_p = np.ascontiguousarray(oth.positions, dtype=float).reshape(m, 2)
+            rob_v = np.ascontiguousarray(oth.velocities, dtype=float).reshape(m, 2)
+            rob_r = np.ascontiguousarray(oth.radii, dtype=float).reshape(m)
+        else:
+            rob_p, rob_v, rob_r = _NO_ROBOTS
+        ob = self._obstacles(ctx)
+        inv_tau = 1.0 / prm.time_horizon
+        inv_to = 1.0 / prm.time_horizon_obst
+        inv_dt = 1.0 / dt
+        if prm.backend == "python":
+            self._step_python(dt, ctx, rob_p, rob_v, rob_r, ob, inv_tau, inv_to, inv_dt)
+            return
+        pos = np.ascontiguousarray(self.positions, dtype=float)
+        vel = np.ascontiguousarray(self.velocities, dtype=float)
+        goals = np.ascontiguousarray(self.goals, dtype=float)
+        pref = np.empty((n, 2))
+        vmax = np.empty(n)
+        _nb_prepare(
+            pos,
+            goals,
+            np.ascontiguousarray(self.pref_speeds, dtype=float),
+            -1.0 if prm.max_speed is None else float(prm.max_speed),
+            float(dt),
+            pref,
+            vmax,
+        )
+        new_vel = np.empty((n, 2))
+        self.infeasible_count += _nb_orca(
+            pos,
+            vel,
+            np.ascontiguousarray(self.radii, dtype=float),
+            pref,
+            vmax,
+            rob_p,
+            rob_v,
+            rob_r,
+            ob.rows,
+            *ob.edge_grid,
+            ob.circles,
+            *ob.circle_grid,
+            float(prm.neighbor_dist),
+            int(prm.max_neighbors),
+            inv_tau,
+            inv_to,
+            float(prm.time_horizon_obst),
+            inv_dt,
+            float(prm.safety_margin),
+            new_vel,
+        )
+        new_pos = np.empty((n, 2))
+        near = _nb_advance(pos, new_vel, goals, float(dt), float(prm.goal_tolerance), new_pos)
+        self.velocities = new_vel
+        self.positions = new_pos
+        if near:
+            self.update_goals(ctx, tolerance=prm.goal_tolerance)
+
+    def _step_python(
+        self,
+        dt: float,
+        ctx: AgentContext,
+        rob_p: FloatArray,
+        rob_v: FloatArray,
+        rob_r: FloatArray,
+        ob: _Obstacles,
+        inv_tau: float,
+        inv_to: float,
+        inv_dt: float,
+    ) -> None:
+        """:meth:`step` with the reference backend."""
+        prm = self.params
+        n = len(self)
         pos = self.positions
         vel = self.velocities
         rad = self.radii
         pref = self.preferred_velocities_dt(dt)
         vmax = self.pref_speeds if prm.max_speed is None else np.full(n, prm.max_speed)
         vmax = np.maximum(vmax, 1e-9)
-        inv_tau = 1.0 / prm.time_horizon
-        inv_to = 1.0 / prm.time_horizon_obst
-        inv_dt = 1.0 / dt
-
-        oth = ctx.others
-        m = len(oth.radii) if prm.react_to_others else 0
-        if m:
-            src_p = np.concatenate((pos, np.asarray(oth.positions, dtype=float).reshape(m, 2)))
-            src_v = np.concatenate((vel, np.asarray(oth.velocities, dtype=float).reshape(m, 2)))
-            src_r = np.concatenate((rad, np.asarray(oth.radii, dtype=float).reshape(m)))
-        else:
-            src_p, src_v, src_r = pos, vel, rad
-        ob = self._obstacles(ctx)
-        if prm.backend == "numba":
-            new_vel = np.empty((n, 2))
-            n_infeasible = _nb_orca(
-                np.ascontiguousarray(pos),
-                np.ascontiguousarray(vel),
-                np.ascontiguousarray(rad),
-                pref,
-                vmax,
-                np.ascontiguousarray(src_p),
-                np.ascontiguousarray(src_v),
-                np.ascontiguousarray(src_r),
-                ob.rows,
-                ob.circles,
-                float(prm.neighbor_dist),
-                int(prm.max_neighbors),
-                inv_tau,
-                inv_to,
-                float(prm.time_horizon_obst),
-                inv_dt,
-                float(prm.safety_margin),
-                new_vel,
-            )
-        else:
-            new_vel, n_infeasible = self._velocities_python(
-                pos, vel, rad, pref, vmax, src_p, src_v, src_r, ob, inv_tau, inv_to, inv_dt
-            )
+        src_p = np.concatenate((pos, rob_p))
+        src_v = np.concatenate((vel, rob_v))
+        src_r = np.concatenate((rad, rob_r))
+        new_vel, n_infeasible = self._velocities_python(
+            pos, vel, rad, pref, vmax, src_p, src_v, src_r, ob, inv_tau, inv_to, inv_dt
+        )
         self.infeasible_count += n_infeasible
-        if prm.contact_guard:
-            new_vel = _contact_guard(pos, new_vel, rad, dt)
         self.velocities = new_vel
         self.positions = pos + self.velocities * dt
         self.update_goals(ctx, tolerance=prm.goal_tolerance)
