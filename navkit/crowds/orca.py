@@ -1294,6 +1294,73 @@ def _nb_advance(
     return near
 
 
+@njit(cache=True)
+def _nb_step(
+    pos: FloatArray,
+    vel: FloatArray,
+    rad: FloatArray,
+    goals: FloatArray,
+    speeds: FloatArray,
+    max_speed: float,
+    dt: float,
+    tol: float,
+    rob_p: FloatArray,
+    rob_v: FloatArray,
+    rob_r: FloatArray,
+    edges: FloatArray,
+    e_geom: FloatArray,
+    e_start: np.ndarray,
+    e_items: np.ndarray,
+    circles: FloatArray,
+    c_geom: FloatArray,
+    c_start: np.ndarray,
+    c_items: np.ndarray,
+    neighbor_dist: float,
+    max_neighbors: int,
+    inv_tau: float,
+    inv_to: float,
+    tau_o: float,
+    margin: float,
+    new_pos: FloatArray,
+    new_vel: FloatArray,
+) -> tuple[int, int]:  # pragma: no cover - compiled
+    """One :meth:`OrcaAgents.step` in one call: preferred velocities, ORCA velocities into
+    ``new_vel``, positions into ``new_pos``; returns (agents that needed linearProgram3,
+    agents near their goal)."""
+    n = pos.shape[0]
+    pref = np.empty((n, 2))
+    vmax = np.empty(n)
+    _nb_prepare(pos, goals, speeds, max_speed, dt, pref, vmax)
+    n_inf = _nb_orca(
+        pos,
+        vel,
+        rad,
+        pref,
+        vmax,
+        rob_p,
+        rob_v,
+        rob_r,
+        edges,
+        e_geom,
+        e_start,
+        e_items,
+        circles,
+        c_geom,
+        c_start,
+        c_items,
+        neighbor_dist,
+        max_neighbors,
+        inv_tau,
+        inv_to,
+        tau_o,
+        1.0 / dt,
+        margin,
+        new_vel,
+    )
+    near = _nb_advance(pos, new_vel, goals, dt, tol, new_pos)
+    return n_inf, near
+
+
 _NO_ROBOTS = (np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0))
 
 
@@ -1472,27 +1539,17 @@ class OrcaAgents(AgentGroup):
         if prm.backend == "python":
             self._step_python(dt, ctx, rob_p, rob_v, rob_r, ob, inv_tau, inv_to, inv_dt)
             return
-        pos = np.ascontiguousarray(self.positions, dtype=float)
-        vel = np.ascontiguousarray(self.velocities, dtype=float)
-        goals = np.ascontiguousarray(self.goals, dtype=float)
-        pref = np.empty((n, 2))
-        vmax = np.empty(n)
-        _nb_prepare(
-            pos,
-            goals,
+        new_pos = np.empty((n, 2))
+        new_vel = np.empty((n, 2))
+        n_inf, near = _nb_step(
+            np.ascontiguousarray(self.positions, dtype=float),
+            np.ascontiguousarray(self.velocities, dtype=float),
+            np.ascontiguousarray(self.radii, dtype=float),
+            np.ascontiguousarray(self.goals, dtype=float),
             np.ascontiguousarray(self.pref_speeds, dtype=float),
             -1.0 if prm.max_speed is None else float(prm.max_speed),
             float(dt),
-            pref,
-            vmax,
-        )
-        new_vel = np.empty((n, 2))
-        self.infeasible_count += _nb_orca(
-            pos,
-            vel,
-            np.ascontiguousarray(self.radii, dtype=float),
-            pref,
-            vmax,
+            float(prm.goal_tolerance),
             rob_p,
             rob_v,
             rob_r,
@@ -1505,12 +1562,11 @@ class OrcaAgents(AgentGroup):
             inv_tau,
             inv_to,
             float(prm.time_horizon_obst),
-            inv_dt,
             float(prm.safety_margin),
+            new_pos,
             new_vel,
         )
-        new_pos = np.empty((n, 2))
-        near = _nb_advance(pos, new_vel, goals, float(dt), float(prm.goal_tolerance), new_pos)
+        self.infeasible_count += n_inf
         self.velocities = new_vel
         self.positions = new_pos
         if near:
