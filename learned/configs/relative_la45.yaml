@@ -1,11 +1,11 @@
-# Session 6: fine-tune of the shipped steering-relative default (110k env steps) under the
-# follower it is now deployed with, pure pursuit with a longer look-ahead (0.45 + 0.5 v, at most
-# 1.0 m: 0.75 m at 0.6 m/s, against 0.45 m in training), which alone lowered delta-theta from
-# 0.026 to 0.022 on validation seeds (docs/NOTES.md, sixth session). Two more changes, both
-# aimed at the issue's targets: the documented steering-change penalty at 40 per rad (100 cost
-# six points of success in session 3's sd_smooth), and static24 in the scene mix (it has never
-# been trained on; static24 is the family furthest below its target).
-#   navkit train pathrl --config relative_la45 --init-from default --steps 200000 \
+# Fine-tune of pathrl_relative110k (110k env steps) under the follower it is deployed with,
+# pure pursuit with a longer look-ahead (0.45 + 0.5 v, at most 1.0 m: 0.75 m at 0.6 m/s, against
+# 0.45 m in training), which alone lowered delta-theta from 0.026 to 0.022 on validation seeds
+# (docs/NOTES.md, the follower and its look-ahead). Two more changes, both aimed at the static
+# and smoothness targets: the documented steering-change penalty at 40 per rad (100 cost six
+# points of success in sd_smooth.yaml), and static24 in the scene mix (the family furthest below
+# its target). Shipped as pathrl_la45_ft.
+#   navkit train pathrl --config relative_la45 --init-from relative110k --steps 200000 \
 #       --out runs/pathrl/la45_ft
 base: relative
 env:

@@ -13,7 +13,7 @@ env:
   reward:
     time: 3.0               # per-step penalty: without it the deterministic policy learned to
                             # stop (v = 0) in front of obstacles and time out (see MODEL_CARD)
-    stall: 700.0            # session 3, from 1.44M steps on: a stall (under 0.25 m closer to the
+    stall: 700.0            # from 1.44M steps of the shipped run on: a stall (under 0.25 m closer to the
                             # goal in 5 s) ends the episode at the collision's cost; the time
                             # penalty alone had not removed the freezing
 curriculum:

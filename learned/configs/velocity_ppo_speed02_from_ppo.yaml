@@ -1,8 +1,9 @@
-# Speed-robustness PPO model (paper: trained at a maximum speed of 0.2 m/s), session 5: started
-# from the shipped PPO baseline (`--init-from`, same network) and trained at 0.2 m/s on the
-# baseline's last curriculum stage with its final reward (stall termination 700), the time
-# penalty scaled with speed as in velocity_ppo_speed_0.2.yaml. Training from scratch at 0.2 m/s
-# (velocity_ppo_speed_0.2.yaml) needs the baseline's 2.8 h again; this run gets 25 min.
+# Speed-robustness PPO model (paper: trained at a maximum speed of 0.2 m/s), shipped as
+# ppo_speed02: started from the shipped PPO baseline (`--init-from`, same network) and trained
+# at 0.2 m/s on the baseline's last curriculum stage with its final reward (stall termination
+# 700), the time penalty scaled with speed as in velocity_ppo_speed_0.2.yaml. Training from
+# scratch at 0.2 m/s (velocity_ppo_speed_0.2.yaml) needs the baseline's 2.8 h again; this run
+# gets 25 min.
 #   navkit train ppo --config speed02_from_ppo --init-from learned/checkpoints/ppo \
 #       --out runs/ppo/speed02_from_ppo
 algo: ppo

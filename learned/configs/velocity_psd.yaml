@@ -30,4 +30,4 @@ eval_every: 150000
 eval_episodes: 20
 eval_families: [static16, dyn4x4]
 checkpoint_every: 50000
-max_wall_s: 3600          # 60 min wall on the shared 2-core machine (what the session left)
+max_wall_s: 3600          # 60 min wall on the shared 2-core machine

@@ -1,4 +1,4 @@
-# PSD started from the shipped PPO baseline (session 4): the same network with the three
+# PSD started from the shipped PPO baseline (shipped as psd): the same network with the three
 # pedestrian-map channels added to the first convolution with zero weights, so training starts
 # from PPO's policy and learns what the pedestrian map adds (learned/velocity_train.py,
 # init_from_checkpoint). Trained on the PSD curriculum's dynamic stage with the PPO run's final
@@ -8,7 +8,7 @@
 algo: psd
 total_steps: 6000000
 n_envs: 8
-update_threads: 2         # the quiet-machine best for PPO (1,105 env steps/s, README)
+update_threads: 2         # the quiet-machine best for PPO (1,105 env steps/s, docs/benchmarks.md)
 vec_env: subproc
 torch_threads: 1
 env:
@@ -36,4 +36,4 @@ max_wall_s: 4800          # 80 min on top of the source's 10,100 s (PPO's own tr
 network:                  # the PPO source's network (checked tensor by tensor)
   features_dim: 128
   net_arch: [128, 128]
-  channels: [16, 32, 32]   # the shipped PPO was started before the default became (8, 16, 32)
+  channels: [16, 32, 32]   # the shipped PPO's network (the velocity default is (8, 16, 32))

@@ -1,7 +1,7 @@
-# Speed-robustness PSD model (paper: trained at a maximum speed of 0.2 m/s), session 5: started
-# from the shipped PSD (`--init-from`, same network) and trained at 0.2 m/s on its dynamic
-# stage with its final reward (stall termination 700), the time penalty scaled with speed as
-# in velocity_psd_speed_0.2.yaml. 25 min of training on top of the shipped PSD's.
+# Speed-robustness PSD model (paper: trained at a maximum speed of 0.2 m/s), shipped as
+# psd_speed02: started from the shipped PSD (`--init-from`, same network) and trained at 0.2 m/s
+# on its dynamic stage with its final reward (stall termination 700), the time penalty scaled
+# with speed as in velocity_psd_speed_0.2.yaml. 25 min of training on top of the shipped PSD's.
 #   navkit train psd --config speed02_from_psd --init-from learned/checkpoints/psd \
 #       --out runs/psd/speed02_from_psd
 algo: psd

@@ -29,4 +29,4 @@ eval_every: 50000
 eval_episodes: 20
 eval_families: [static4, static16]
 checkpoint_every: 50000
-max_wall_s: 4200          # 70 min wall on the shared 2-core machine (what the session left)
+max_wall_s: 4200          # 70 min wall on the shared 2-core machine

@@ -1,13 +1,13 @@
-# SAC baseline, session 8: velocity_sac_utd8.yaml (8 envs, one gradient step per 8 env steps,
-# gamma 0.99, PPO's stall termination) with 5-step returns and PathRL's batch of 64.
-# Why: the session-6 run never left static4 in 600k env steps, its held-out static4 success
+# SAC baseline (shipped as sac): velocity_sac_utd8.yaml (8 envs, one gradient step per 8 env
+# steps, gamma 0.99, PPO's stall termination) with 5-step returns and PathRL's batch of 64.
+# Why: the utd8 run never left static4 in 600k env steps, its held-out static4 success
 # swinging 0.25-0.75 between evaluations, and stopped in front of obstacles. At 10 decisions
 # per second a one-step target moves a collision's or an arrival's value back one control
 # step (0.1 s) per backup; 5-step returns (navkit.learned.replay) move it 0.5 s, the standard
 # remedy for long-horizon credit assignment in off-policy RL (Rainbow, D4PG, FastTD3). Batch
 # 64 is the learner's batch in PathRL's training (50 gradient steps/s at one thread against
 # 35/s at 128), so the run gets more updates and more env steps for its wall time.
-# Budget: 7,000 s, more than the PathRL default's 6,725 s (issue 6: at least PathRL's time).
+# Budget: 7,000 s, more than the PathRL default's 6,725 s (at least PathRL's training time).
 #   navkit train sac --config nstep --seed 0 --out runs/sac/nstep_s0 --no-progress
 algo: sac
 total_steps: 4000000

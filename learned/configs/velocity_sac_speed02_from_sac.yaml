@@ -1,12 +1,13 @@
-# Speed-robustness SAC model (paper: trained at a maximum speed of 0.2 m/s), session 7: started
-# from the shipped SAC baseline (`--init-from`: actor, critics, target critics and entropy
-# coefficient; same network) and trained at 0.2 m/s with its reward (stall termination 700),
-# the time penalty scaled with speed as in velocity_sac_speed_0.2.yaml, on static4 and
-# static16 in one stage (the baseline never left static4; a 25-min run has no time for a
-# promotion), as the PPO and PSD 0.2 m/s models were made from theirs.
+# Speed-robustness SAC model (paper: trained at a maximum speed of 0.2 m/s), shipped as
+# sac_speed02: started from the SAC without n-step returns (sac_utd8; `--init-from`: actor,
+# critics, target critics and entropy coefficient; same network) and trained at 0.2 m/s with its
+# reward (stall termination 700), the time penalty scaled with speed as in
+# velocity_sac_speed_0.2.yaml, on static4 and static16 in one stage (the source never left
+# static4; a 25-min run has no time for a promotion), as the PPO and PSD 0.2 m/s models were
+# made from theirs.
 # Training from scratch at 0.2 m/s (velocity_sac_speed_0.2.yaml) needs the baseline's budget
 # again; this run gets 25 min.
-#   navkit train sac --config speed02_from_sac --init-from learned/checkpoints/sac \
+#   navkit train sac --config speed02_from_sac --init-from learned/checkpoints/sac_utd8 \
 #       --out runs/sac/speed02_from_sac
 algo: sac
 total_steps: 3000000

@@ -1,11 +1,11 @@
-# SAC baseline, session 7: the session-6 run (velocity_sac_utd8.yaml, 600k env steps, 68 min)
+# SAC diagnostic (not shipped): the utd8 run (velocity_sac_utd8.yaml, 600k env steps, 68 min)
 # never passed its static4 promotion (rolling success 0.45-0.70 against 0.85), so it never
 # trained on static16, the family its targets are on (held-out static16 0.185). This run starts
 # from its weights, critics and entropy coefficient (`--init-from`; the 2.5 GB replay buffer is
 # not carried) on the curriculum's second stage, the one PPO trained on (static16 and static4,
-# 0.8 / 0.2), with the same algorithm settings. Its 60 min bring SAC's training to 128 min,
-# beyond PathRL's 81.
-#   navkit train sac --config static16_from_sac --init-from learned/checkpoints/sac \
+# 0.8 / 0.2), with the same algorithm settings. Its 60 min would bring SAC's training to
+# 128 min, beyond PathRL's 81. Stopped after 27 min (docs/NOTES.md, the SAC baseline).
+#   navkit train sac --config static16_from_sac --init-from learned/checkpoints/sac_utd8 \
 #       --out runs/sac/static16_from_sac
 algo: sac
 total_steps: 3000000

@@ -1,13 +1,12 @@
-# SAC baseline, session 5: velocity_sac.yaml with 8 environments (one gradient step per 8 env
-# steps instead of per 2) and PPO's stall termination. The session-2 SAC run was limited by
-# gradient steps, not by data: 70 min gave 96k env steps, a tenth of what PPO needed to leave
-# static4. A lower update-to-data ratio trades sample efficiency for the env steps this
-# machine can afford (the velocity env runs about 1,000 steps/s on 8 envs). Resumable across
-# sessions (checkpoint every 50k env steps, replay buffer included).
-# Session 6: gamma 0.99 as PPO (the stall termination, not a long horizon, is what keeps the
-# policy from freezing: standing still now ends in a stall at the collision's cost), so the two
-# velocity baselines differ only in the algorithm; checkpoints every 150k env steps (each one
-# writes the 2.5 GB replay buffer).
+# SAC baseline without n-step returns (shipped as sac_utd8): velocity_sac.yaml with 8
+# environments (one gradient step per 8 env steps instead of per 2) and PPO's stall
+# termination. The 2-env SAC run was limited by gradient steps, not by data: 70 min gave 96k
+# env steps, a tenth of what PPO needed to leave static4. A lower update-to-data ratio trades
+# sample efficiency for the env steps this machine can afford (the velocity env runs about
+# 1,000 steps/s on 8 envs). Resumable (checkpoint every 150k env steps, each one writing the
+# 2.5 GB replay buffer). Gamma 0.99 as PPO (the stall termination, not a long horizon, is what
+# keeps the policy from freezing: standing still ends in a stall at the collision's cost), so
+# the two velocity baselines differ only in the algorithm.
 #   navkit train sac --config utd8 --seed 0 --out runs/sac/utd8_s0
 algo: sac
 total_steps: 3000000
@@ -37,4 +36,4 @@ eval_every: 100000
 eval_episodes: 20
 eval_families: [static4, static16]
 checkpoint_every: 150000
-max_wall_s: 6600          # more than the PathRL default's 3,446 s; what this session leaves
+max_wall_s: 6600          # more than relative110k's 3,446 s of training

@@ -1,7 +1,7 @@
-# Session 7 diagnostic (not a shipped model): velocity_sac_utd8.yaml with the per-step time
-# penalty at 1 instead of 3, so that a 40 s timeout (-400) costs less than a stall (-700) and
-# stopping early is no longer the best a policy that rarely arrives can do. 30 min from scratch,
-# compared step for step with the session-6 run's rolling training success (docs/NOTES.md).
+# SAC diagnostic (not shipped): velocity_sac_utd8.yaml with the per-step time penalty at 1
+# instead of 3, so that a 40 s timeout (-400) costs less than a stall (-700) and stopping early
+# is not the best a policy that rarely arrives can do. 30 min from scratch, compared step for
+# step with the utd8 run's rolling training success (docs/NOTES.md, reward terms).
 #   navkit train sac --config utd8_time1 --seed 0 --out runs/sac/utd8_time1
 algo: sac
 total_steps: 3000000
