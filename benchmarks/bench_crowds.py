@@ -201,7 +201,9 @@ def compare(
     ctx, specs = make_crowd(n, seed)
     group = OrcaAgents(specs, np.random.default_rng(seed), params=prm)
     crowd = Rvo2Crowd(rvo2, ctx, specs, prm) if rvo2 is not None else None
-    out: dict[str, list[float]] = {"navkit": [], "navkit_cpu": [], "rvo2": [], "rvo2_cpu": []}
+    out: dict[str, list[float]] = {
+        k: [] for k in ("navkit", "navkit_cpu", "rvo2", "rvo2_cpu", "pref")
+    }
     clock = time.perf_counter
     tclock = time.thread_time
     for k in range(warmup + steps):
