@@ -36,7 +36,7 @@ feasible with ``S_MAX = 0.13`` m: ``2 * 0.13 / (3 d^2) = 4.875 <= 5`` 1/m, the a
 ``tests/test_bezier.py`` checks. It reaches ``h3 = 0.55`` m and an end heading of 67 degrees,
 with ``h1`` (the start tangent, as in the box) kept within ``h_max``.
 
-Steering-relative action map (``action_map="steering_relative"``, session 5). With the two
+Steering-relative action map (``action_map="steering_relative"``). With the two
 maps above a path's start curvature ``k(0) = (2/3) d s1 / (d^2 + h1^2)^(3/2)`` and its start
 tangent depend on the action alone, so every hand-over from one path to the next can jump the
 steering: in the shipped model 42 % of the summed steering change happened at the hand-over

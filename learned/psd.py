@@ -16,7 +16,7 @@ What is reproduced here
     lean extractor (:class:`navkit.learned.networks.PathRLExtractor`) reads a (6, 84, 84)
     tensor; the relative goals and actuator state enter as for PPO;
   * training with PPO (stable-baselines3), the same curriculum and reward as the PPO
-    baseline. The shipped model (session 4) starts from the trained PPO baseline's weights,
+    baseline. The shipped model starts from the trained PPO baseline's weights,
     the pedestrian-map channels entering the first convolution with zero weights
     (``navkit train psd --config from_ppo --init-from learned/checkpoints/ppo``), and trains on
     the dynamic stage: two from-scratch PSD runs of 60 min had not left the first stage, and the

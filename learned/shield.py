@@ -1,6 +1,6 @@
 """A path shield for the ``pathrl`` planner (an option outside the paper's method).
 
-PathRL's remaining static failures (docs/NOTES.md, seventh session) are paths the policy
+PathRL's remaining static failures (docs/NOTES.md, *The path shield*) are paths the policy
 plans into obstacles it can see: the footprint's clearance along the planned poses reaches 0
 from a start 0.16-0.36 m clear, one to three options before the crash, while the follower
 tracks the paths to within 5 mm. The shield checks each path before the follower gets it:

@@ -46,7 +46,7 @@ al. 2020 (arrival, collision, progress, rotation penalty) with PathRL's terminal
       - w_stall (and the episode ends)            when the goal came less than 0.25 m
                                                   closer in the last 5 s; 0 (off) by
                                                   default, 700 (= the collision) in the
-                                                  PPO config from session 3
+                                                  shipped PPO config
 
 with ``d`` the distance [m] from the rear-axle centre to the goal and ``delta`` the applied
 front-wheel angle [rad]. ``info`` carries each term (``r_arrival``, ``r_collision``,

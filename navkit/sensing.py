@@ -10,7 +10,7 @@ Costmap layout (defaults): 84 x 84 cells of 0.05 m (a 4.2 m square). The footpri
 at column 42 (centred laterally) and 21 cells from the bottom edge, so the map shows 3.15 m
 ahead, 1.05 m behind and 2.1 m to each side. Why: the laser only sees the front half-plane,
 so a robot-centred map would waste half its cells; 3.15 m ahead is over 5 s of travel at the
-top speed of 0.6 m/s (the issue asks for at least 2.5 m) and eight times PathRL's 0.4 m path;
+top speed of 0.6 m/s (at least 2.5 m is the requirement) and eight times PathRL's 0.4 m path;
 0.05 m cells draw the 0.3 m x 0.2 m robot as 6 x 4 cells and resolve 1-degree beams up to
 about 3 m. Row 0 is the far (forward) edge, column 0 the left edge: image convention, so the
 map reads like a picture of the scene in front of the robot. Values: 0 free, 255 laser return,
