@@ -57,6 +57,7 @@ nav:
   - Scenarios: scenarios.md
   - Planners and followers: planners.md
   - Options reference: options.md
+  - Command-line reference: cli.md
   - Training: training.md
   - Evaluation: evaluation.md
   - Running on Ray: ray.md

@@ -7,6 +7,8 @@
 * ``models/<name>.md``: the model card of every shipped checkpoint
   (``learned/checkpoints/pathrl_*.md`` and ``learned/checkpoints/*/MODEL_CARD.md``), added to
   the navigation under *Models*.
+* ``cli.md``: ``navkit --help`` and every subcommand's ``--help``, from
+  :func:`navkit.cli.build_parser`.
 * ``results/``: the generated report ``reports/README.md`` with the figures it shows.
 
 The API reference (mkdocstrings) reads the sources statically, but navkit installs
@@ -157,11 +159,45 @@ def on_config(config: Any) -> Any:
     return config
 
 
+def _help(parser: Any) -> str:
+    import os
+
+    os.environ.setdefault("COLUMNS", "100")
+    return str(parser.format_help())
+
+
+def cli_page() -> str:
+    """The command-line reference (Markdown): every ``--help`` text as the code prints it."""
+    import argparse
+
+    from navkit.cli import build_parser
+
+    parser = build_parser()
+    out = [
+        "# Command-line reference",
+        "",
+        "Generated when the site is built from the argument parsers themselves "
+        "(`navkit.cli.build_parser`), so it is exactly what `--help` prints.",
+        "",
+        "## `navkit`",
+        "",
+        "```text",
+        _help(parser).rstrip(),
+        "```",
+        "",
+    ]
+    subs = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    for name, sub in subs.choices.items():
+        out += [f"## `navkit {name}`", "", "```text", _help(sub).rstrip(), "```", ""]
+    return "\n".join(out)
+
+
 _IMG = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)")
 
 
 def on_files(files: Files, config: Any) -> Files:
     files.append(File.generated(config, "options.md", content=options_page()))
+    files.append(File.generated(config, "cli.md", content=cli_page()))
     for name, path in model_cards():
         files.append(File.generated(config, f"models/{name}.md", content=path.read_text()))
     report = REPORTS / "README.md"
