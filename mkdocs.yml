@@ -32,6 +32,8 @@ plugins:
         python:
           options:
             docstring_style: null
+            extensions:
+              - docs/hooks/griffe_rst.py:RstRoles
             show_source: false
             show_root_heading: true
             show_root_full_path: true
