@@ -240,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     for module, hook in (
         ("navkit.evaluation.compare_cli", "add_compare_parser"),
         ("navkit.train_cli", "add_train_parser"),
+        ("navkit.ros.cli", "add_ros_parser"),
     ):
         if importlib.util.find_spec(module) is not None:
             getattr(importlib.import_module(module), hook)(sub)

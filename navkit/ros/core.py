@@ -1,0 +1,476 @@
+"""The ROS node's logic without ROS: sensor data in, one command per control period out.
+
+:class:`NavCore` holds the latest laser scan and odometry, the goal (and optionally a route),
+a planner and, for path planners, a follower. :meth:`NavCore.step` builds navkit's planner
+:class:`~navkit.planning.Observation` from them and runs one control step through the
+simulator's own host logic (:func:`navkit.sim._decide`: when to plan, the tracked path, the
+follower, re-planning when a path is used up), so a planner behaves on a robot as it does in
+``navkit run``.
+
+What the observation holds, and how it differs from the simulator's:
+
+* ``state``: the odometry pose of ``base_link`` (navkit's reference point, the rear-axle
+  centre), its speed, and the front-wheel angle estimated from the yaw rate,
+  ``delta = atan(omega * wheelbase / v)`` (held at its last value below 1 mm/s, since a
+  standing car's yaw rate says nothing about its steering);
+* ``laser``/``laser_angles``: the scan's ranges, NaN, infinite and out-of-range returns set to
+  ``max_range``; beam angles snapped to navkit's own (``SensorConfig.beam_angles``) when the
+  scan has the same beams (to 1e-5 rad), so the costmap is bit-identical to the simulator's
+  for a navkit-shaped scan;
+* ``costmap``: rendered as the simulator renders it (laser returns and the robot's footprint,
+  :class:`navkit.sensing.CostmapRenderer` cell rule), from the returns shifted by the laser's
+  mounting offset to the footprint centre. A scan with other beams (a 270-degree or 360-beam
+  laser) is rendered from its own beam angles;
+* ``circles``: the obstacles classical planners and PathRL's safety check read are the laser
+  returns themselves, in the odometry frame, one zero-radius disc per occupied cell of
+  ``obstacle_cell`` [m]. The simulator gives the true shapes of the obstacles within sensor
+  range, including those behind the robot that a 180-degree laser does not see; there is
+  no ``rects`` and no arena wall (the context's scenario has ``walls=False``);
+* ``agents``: empty (no people tracker); PSD's pedestrian map is blank;
+* ``bounds``: a box around the start and the goal of the current goal, widened by
+  ``max_range`` (the region OMPL and TEB search);
+* ``time``: seconds since the first step of the current goal (the step's clock: the scan's
+  stamp with ``trigger=scan``, the node's clock with ``trigger=timer``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+from typing import TYPE_CHECKING, Any, Literal, cast
+
+import numpy as np
+
+from navkit.config import NavkitError, require
+from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
+from navkit.paths import TrackedPath
+from navkit.planning import AgentObservation, Observation, PlannerContext
+from navkit.robot import RobotConfig, RobotState
+from navkit.sensing import CostmapRenderer, SensorConfig, relative_goal
+
+if TYPE_CHECKING:
+    from navkit.planning import Follower, Planner
+    from navkit.sim import Simulation
+
+ANGLE_SNAP = 1e-5
+"""[rad] A scan whose beams all lie this close to navkit's own uses navkit's exact angles."""
+
+STANDSTILL = 1e-3
+"""[m/s] Below this speed the steering estimate from the yaw rate is held."""
+
+MAX_ARENA = 500.0
+"""[m] Largest side of the region around start and goal (navkit's largest arena)."""
+
+
+@dataclass(frozen=True)
+class NodeConfig:
+    """Everything the node is set up with (its ROS parameters; docs/ros2.md lists them)."""
+
+    planner: str = "straight"
+    """Planner spec, ``id[:key=value,...]`` (any planner ``navkit list`` shows)."""
+    follower: str = ""
+    """Follower spec of path planners; '' = the planner's own, else ``pure_pursuit``."""
+    control_rate: float = 10.0
+    """Commands per second [Hz]; the control period ``1 / control_rate`` [s] is the robot's
+    ``dt`` the planners and followers are given (learned planners were trained at 10 Hz)."""
+    trigger: Literal["timer", "scan"] = "timer"
+    """``timer``: one command every control period on the node's clock; ``scan``: one command
+    for each scan received (a simulator stepping in lockstep)."""
+    command_type: Literal["twist", "steering"] = "twist"
+    """``twist``: geometry_msgs/Twist, linear.x speed [m/s], angular.z yaw rate
+    ``v tan(delta) / wheelbase`` [rad/s]; ``steering``: geometry_msgs/TwistStamped, linear.x
+    speed [m/s], angular.z front-wheel angle [rad]."""
+    goal_tolerance: float = 0.2
+    """Goal reached when base_link is within this distance [m] of the goal."""
+    route_lookahead: float = 1.0
+    """[m] Route poses within this distance of base_link are passed; the first one beyond it
+    is the planner's goal (a look-ahead point on a dense route, the next waypoint on a sparse
+    one); the goal itself is the route's last pose."""
+    scan_timeout: float = 0.5
+    """[s] With ``trigger=timer``, brake when the newest scan or odometry is older."""
+    laser_x: float = 0.0
+    """[m] Laser position ahead of the footprint centre (navkit's laser sits at the centre)."""
+    laser_y: float = 0.0
+    """[m] Laser position left of the footprint centre."""
+    laser_yaw: float = 0.0
+    """[rad] Laser heading relative to the robot's."""
+    max_range: float = 4.0
+    """[m] Returns at or beyond this count as no return (the learned planners' training)."""
+    obstacle_cell: float = 0.05
+    """[m] Cell in which laser returns are merged into one obstacle point."""
+    costmap_size: int = 84
+    costmap_resolution: float = 0.05
+    costmap_rows_behind: int = 21
+    seed: int = 0
+    """Seed of the planner (sampling planners)."""
+    robot_length: float = RobotConfig.length
+    robot_width: float = RobotConfig.width
+    robot_wheelbase: float = RobotConfig.wheelbase
+    robot_rear_overhang: float = RobotConfig.rear_overhang
+    robot_min_speed: float = RobotConfig.min_speed
+    robot_max_speed: float = RobotConfig.max_speed
+    robot_max_steer: float = RobotConfig.max_steer
+    robot_max_accel: float = RobotConfig.max_accel
+    robot_max_decel: float = RobotConfig.max_decel
+    robot_max_steer_rate: float = RobotConfig.max_steer_rate
+
+    def __post_init__(self) -> None:
+        require(self.control_rate > 0, "control_rate", "must be positive [Hz]")
+        require(self.trigger in ("timer", "scan"), "trigger", "must be 'timer' or 'scan'")
+        require(
+            self.command_type in ("twist", "steering"),
+            "command_type",
+            "must be 'twist' or 'steering'",
+        )
+        require(self.goal_tolerance > 0, "goal_tolerance", "must be positive [m]")
+        require(self.route_lookahead > 0, "route_lookahead", "must be positive [m]")
+        require(self.scan_timeout > 0, "scan_timeout", "must be positive [s]")
+        require(self.obstacle_cell > 0, "obstacle_cell", "must be positive [m]")
+        require(self.seed >= 0, "seed", "must be >= 0")
+        self.robot_config()
+        self.sensor_config()
+
+    def robot_config(self) -> RobotConfig:
+        """The robot's geometry and limits, with ``dt = 1 / control_rate``."""
+        kw = {f.name[6:]: getattr(self, f.name) for f in fields(self) if f.name[:6] == "robot_"}
+        return RobotConfig(dt=1.0 / self.control_rate, **kw)
+
+    def sensor_config(self) -> SensorConfig:
+        """The costmap's layout and the laser's range (beams: navkit's default 180 over pi)."""
+        return SensorConfig(
+            max_range=self.max_range,
+            costmap_size=self.costmap_size,
+            costmap_resolution=self.costmap_resolution,
+            costmap_rows_behind=self.costmap_rows_behind,
+            sensor_range=self.max_range,
+        )
+
+
+@dataclass
+class Scan:
+    """One laser scan: ranges [m] at ``angle_min + i * angle_increment`` [rad] (laser frame)."""
+
+    ranges: FloatArray
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    stamp: float
+    """[s]"""
+
+
+@dataclass
+class StepOutput:
+    """What one control step produced."""
+
+    v: float
+    """Commanded speed [m/s] (before the robot's actuator limits)."""
+    delta: float
+    """Commanded front-wheel angle [rad]."""
+    status: str
+    """``drive``, ``brake`` (no plan yet, a planning failure or stale data), ``reached``
+    (goal reached: the stop command) or ``error`` (the planner raised: brake)."""
+    path: FloatArray | None = None
+    """Poses (N, 3) of a path handed to the follower in this step (to publish), else None."""
+    plan_time: float = 0.0
+    """Wall time [s] of the planning calls in this step."""
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+class _RobotView:
+    def __init__(self, state: RobotState) -> None:
+        self.state = state
+
+
+class _ScenarioView:
+    def __init__(self, goal_tolerance: float) -> None:
+        self.goal_tolerance = goal_tolerance
+
+
+class _Host:
+    """What :func:`navkit.sim._decide` reads of a Simulation, from the node's data."""
+
+    def __init__(self, core: NavCore) -> None:
+        self.core = core
+        self.robots = [_RobotView(core.state)]
+        self.goals = [core.goal_array]
+        self.scenario = _ScenarioView(core.config.goal_tolerance)
+        self.time = 0.0
+
+    def observe(
+        self, i: int, costmap: bool = False, oracle: bool = False, path: TrackedPath | None = None
+    ) -> Observation:
+        return self.core.observe(self.time, costmap, path)
+
+
+class NavCore:
+    """The node's state and its control step (no ROS types: plain numbers and arrays)."""
+
+    def __init__(self, config: NodeConfig) -> None:
+        from navkit.registry import follower_spec_for, make_follower, make_planner
+
+        self.config = config
+        self.robot = config.robot_config()
+        self.sensor = config.sensor_config()
+        self.planner: Planner = make_planner(config.planner)
+        fspec = follower_spec_for(self.planner, config.follower or None)
+        self.follower_spec = fspec
+        self.follower: Follower | None = None if fspec == "none" else make_follower(fspec)
+        self.renderer = CostmapRenderer(self.sensor, self.robot)
+        n = self.sensor.n_beams
+        self._blank = self.renderer.render(np.full(n, self.sensor.max_range))
+        self._row0 = self.sensor.costmap_size - self.sensor.costmap_rows_behind
+        self._col0 = self.sensor.costmap_size // 2
+        self._nav_angles = self.sensor.beam_angles
+        self.state = RobotState(0.0, 0.0, 0.0)
+        self.odom_stamp: float | None = None
+        self.scan: Scan | None = None
+        self._scan_cache: dict[str, Any] = {}
+        self.goal: FloatArray | None = None
+        self.route: list[FloatArray] = []
+        self.goal_array = np.zeros(3)
+        self.active = False
+        self._pending_reset = False
+        self._t0 = 0.0
+        self._bounds = (0.0, 0.0, 10.0, 10.0)
+        self._tracked: list[TrackedPath | None] = [None]
+        self._last_plan_time = [-math.inf]
+        self._plans: list[tuple[float, FloatArray]] = []
+        self._latencies: list[float] = []
+        self.statuses: dict[str, int] = {}
+        self._host = _Host(self)
+
+    # -- inputs ----------------------------------------------------------------------------
+    def set_odom(
+        self, x: float, y: float, theta: float, v: float, yaw_rate: float, stamp: float
+    ) -> None:
+        """Odometry of base_link in the odometry frame: pose [m, m, rad], speed [m/s], yaw rate
+        [rad/s], time [s]."""
+        delta = self.state.delta
+        if abs(v) >= STANDSTILL:
+            lim = self.robot.max_steer
+            delta = min(max(math.atan(yaw_rate * self.robot.wheelbase / v), -lim), lim)
+        self.state = RobotState(float(x), float(y), wrap_angle(float(theta)), float(v), delta)
+        self._host.robots[0].state = self.state
+        self.odom_stamp = stamp
+
+    def set_scan(self, scan: Scan) -> None:
+        """The newest laser scan."""
+        self.scan = scan
+        self._scan_cache = {}
+
+    def set_goal(self, pose: FloatArray, route: list[FloatArray] | None = None) -> None:
+        """A new goal pose (x, y, theta) in the odometry frame [m, m, rad], optionally with a
+        route (waypoint poses ending at or before the goal): the next step starts a new
+        episode (planner and follower reset)."""
+        self.goal = np.asarray(pose, dtype=float).copy()
+        self.route = [np.asarray(p, dtype=float) for p in (route or [])]
+        self.active = True
+        self._pending_reset = True
+
+    def cancel(self) -> None:
+        """Drop the goal: no more commands until the next one."""
+        self.active = False
+        self.goal = None
+
+    # -- observation -----------------------------------------------------------------------
+    def _points(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+        """Clean ranges, beam angles, and the returns' (forward, left) [m] from the footprint
+        centre, for the current scan (cached per scan)."""
+        c = self._scan_cache
+        if "fwd" in c:
+            return c["ranges"], c["angles"], c["fwd"], c["left"]
+        sc = self.scan
+        assert sc is not None
+        mr = self.sensor.max_range
+        r = np.asarray(sc.ranges, dtype=float)
+        n = len(r)
+        angles: FloatArray = sc.angle_min + sc.angle_increment * np.arange(n, dtype=float)
+        nav = self._nav_angles
+        if n == len(nav) and np.abs(angles - nav).max() <= ANGLE_SNAP:
+            angles = nav
+        lo = max(sc.range_min, 0.0)
+        hi = min(sc.range_max, mr) if sc.range_max > 0 else mr
+        bad = ~np.isfinite(r) | (r < lo) | (r >= hi)
+        ranges: FloatArray = np.where(bad, mr, np.minimum(r, mr))
+        hit = ranges < mr
+        cfg = self.config
+        ca: FloatArray = np.cos(angles[hit])
+        sa: FloatArray = np.sin(angles[hit])
+        rh: FloatArray = ranges[hit]
+        if cfg.laser_yaw == 0.0:
+            fwd = rh * ca + cfg.laser_x
+            left = rh * sa + cfg.laser_y
+        else:
+            cy, sy = math.cos(cfg.laser_yaw), math.sin(cfg.laser_yaw)
+            lx, ly = rh * ca, rh * sa
+            fwd = cy * lx - sy * ly + cfg.laser_x
+            left = sy * lx + cy * ly + cfg.laser_y
+        c.update(ranges=ranges, angles=angles, fwd=fwd, left=left)
+        return ranges, angles, fwd, left
+
+    def costmap(self) -> np.ndarray:
+        """The egocentric costmap of the current scan (navkit's layout and cell rule)."""
+        c = self._scan_cache
+        if "costmap" not in c:
+            _, _, fwd, left = self._points()
+            img = self._blank.copy()
+            res = self.sensor.costmap_resolution
+            n = self.sensor.costmap_size
+            rows = np.floor(self._row0 - fwd / res).astype(np.intp)
+            cols = np.floor(self._col0 - left / res).astype(np.intp)
+            ok = (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+            img[rows[ok], cols[ok]] = 255
+            c["costmap"] = img
+        out: np.ndarray = c["costmap"]
+        return out
+
+    def obstacle_points(self) -> FloatArray:
+        """The returns as zero-radius discs (M, 3) in the odometry frame, one per occupied
+        ``obstacle_cell``, placed with the current pose."""
+        _, _, fwd, left = self._points()
+        if len(fwd) == 0:
+            return EMPTY_CIRCLES
+        s = self.state
+        off = self.robot.center_offset
+        c, si = math.cos(s.theta), math.sin(s.theta)
+        x = s.x + off * c + c * fwd - si * left
+        y = s.y + off * si + si * fwd + c * left
+        cell = self.config.obstacle_cell
+        keys = np.floor(np.column_stack((x, y)) / cell).astype(np.int64)
+        _, first = np.unique(keys, axis=0, return_index=True)
+        first.sort()
+        return np.column_stack((x[first], y[first], np.zeros(len(first))))
+
+    def observe(self, t: float, costmap: bool, path: TrackedPath | None) -> Observation:
+        """The planner observation at episode time ``t`` [s]."""
+        ranges, angles, _, _ = self._points()
+        st = self.state
+        goal = self.goal_array
+        return Observation(
+            time=t,
+            state=st.copy(),
+            goal=goal,
+            relative_goal=relative_goal(st.x, st.y, st.theta, goal),
+            laser=ranges,
+            laser_angles=angles,
+            costmap=self.costmap() if costmap else None,
+            circles=self.obstacle_points(),
+            agents=AgentObservation(),
+            bounds=self._bounds,
+            path=path,
+            robot_index=0,
+        )
+
+    # -- control step ----------------------------------------------------------------------
+    def _reset_episode(self, now: float) -> None:
+        from navkit.scenarios import RobotSpec, Scenario
+
+        assert self.goal is not None
+        st = self.state
+        m = self.sensor.max_range
+        pts = np.array([[st.x, st.y], self.goal[:2], *[p[:2] for p in self.route]])
+        lo = pts.min(axis=0) - m
+        hi = pts.max(axis=0) + m
+        self._bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        w, h = float(hi[0] - lo[0]), float(hi[1] - lo[1])
+        if max(w, h) > MAX_ARENA:
+            self.cancel()
+            raise NavkitError(
+                f"goal {tuple(self.goal)} is {max(w, h) - 2 * m:.0f} m away; at most "
+                f"{MAX_ARENA - 2 * m:.0f} m"
+            )
+        # A stand-in scenario for the planner's context: the robot, no arena walls (the
+        # laser sees the real ones); start and goal shifted into its arena.
+        shift = np.array([lo[0], lo[1], 0.0])
+        scenario = Scenario(
+            robots=(
+                RobotSpec(
+                    tuple(st.pose - shift),
+                    tuple(self.goal - shift),
+                ),
+            ),
+            arena=(w, h),
+            walls=False,
+            goal_tolerance=self.config.goal_tolerance,
+            robot=self.robot,
+            name="ros",
+            family="ros",
+            seed=self.config.seed,
+        )
+        self.planner.reset(PlannerContext(scenario, self.robot, 0, self.config.seed))
+        if self.follower is not None:
+            self.follower.reset(self.robot)
+        self._t0 = now
+        self._tracked = [None]
+        self._last_plan_time = [-math.inf]
+        self._plans = []
+        self._latencies = []
+        self.statuses = {}
+        self._pending_reset = False
+
+    def _current_goal(self) -> FloatArray:
+        assert self.goal is not None
+        st = self.state
+        tol = self.config.route_lookahead
+        while self.route and math.hypot(st.x - self.route[0][0], st.y - self.route[0][1]) <= tol:
+            self.route.pop(0)
+        return self.route[0] if self.route else self.goal
+
+    def ready(self) -> bool:
+        """A goal is active and a scan and odometry have arrived."""
+        return self.active and self.scan is not None and self.odom_stamp is not None
+
+    def step(self, now: float) -> StepOutput | None:
+        """One control step at time ``now`` [s]; None when there is nothing to command (no goal,
+        or no scan or odometry yet)."""
+        from navkit.sim import PLAN_LOG_EVERY, _decide
+
+        if not self.ready():
+            return None
+        assert self.goal is not None
+        if self._pending_reset:
+            self._reset_episode(now)
+        st = self.state
+        if math.hypot(st.x - self.goal[0], st.y - self.goal[1]) <= self.config.goal_tolerance:
+            self.cancel()
+            return StepOutput(0.0, st.delta, "reached")
+        if self.config.trigger == "timer":
+            assert self.scan is not None and self.odom_stamp is not None
+            age = now - min(self.scan.stamp, self.odom_stamp)
+            if age > self.config.scan_timeout:
+                return StepOutput(0.0, st.delta, "brake", info={"stale": age})
+        self.goal_array = self._current_goal()
+        host = self._host
+        host.goals[0] = self.goal_array
+        host.time = now - self._t0
+        n_plans = len(self._plans)
+        n_lat = len(self._latencies)
+        try:
+            cmd = _decide(
+                cast("Simulation", host),
+                0,
+                self.planner,
+                self.follower,
+                self._tracked,
+                self._last_plan_time,
+                self._plans,
+                self._latencies,
+                self.statuses,
+            )
+        except Exception as exc:
+            why = f"{type(exc).__name__}: {exc}"
+            return StepOutput(0.0, st.delta, "error", info={"error": why})
+        plan_time = float(sum(self._latencies[n_lat:]))
+        path = self._plans[-1][1] if len(self._plans) > n_plans else None
+        # bounded memory; whole blocks of PLAN_LOG_EVERY keep _decide's trajectory cadence
+        if len(self._plans) > 64:
+            del self._plans[:-1]
+        if len(self._latencies) > 64 * PLAN_LOG_EVERY:
+            del self._latencies[: 63 * PLAN_LOG_EVERY]
+        if cmd is None or not (math.isfinite(cmd[0]) and math.isfinite(cmd[1])):
+            return StepOutput(0.0, st.delta, "brake", path, plan_time)
+        return StepOutput(float(cmd[0]), float(cmd[1]), "drive", path, plan_time)
+
+    def close(self) -> None:
+        self.planner.close()

@@ -1,0 +1,232 @@
+"""The ``navkit ros`` node: any navkit planner as a ROS 2 local planner.
+
+Subscribes ``sensor_msgs/LaserScan`` (``scan``), ``nav_msgs/Odometry`` (``odom``), a goal
+``geometry_msgs/PoseStamped`` (``goal_pose``) and optionally a route ``nav_msgs/Path``
+(``route``: its last pose is the goal, the others are followed by look-ahead); publishes the
+command, ``geometry_msgs/Twist`` (``cmd_vel``: speed and yaw rate) or, with
+``command_type:=steering``, ``geometry_msgs/TwistStamped`` (``cmd_ackermann``: speed and
+front-wheel angle), and every path handed to the follower as ``nav_msgs/Path``
+(``local_plan``). The logic is :class:`navkit.ros.core.NavCore`; this module only moves
+messages. Parameters and frames: docs/ros2.md.
+"""
+
+from __future__ import annotations
+
+import collections
+import time
+from dataclasses import fields
+from typing import Any
+
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from sensor_msgs.msg import LaserScan
+
+from navkit.config import ConfigError, NavkitError
+from navkit.ros import convert
+from navkit.ros.core import NavCore, NodeConfig, StepOutput
+
+NODE_NAME = "navkit"
+
+TOPICS: dict[str, str] = {
+    "scan_topic": "scan",
+    "odom_topic": "odom",
+    "goal_topic": "goal_pose",
+    "route_topic": "route",
+    "cmd_topic": "",
+    "path_topic": "local_plan",
+}
+"""Topic parameters and their defaults (``cmd_topic`` '' = ``cmd_vel`` for ``twist``,
+``cmd_ackermann`` for ``steering``)."""
+
+FRAMES: dict[str, str] = {"odom_frame": "odom", "base_frame": "base_link"}
+"""Frame parameters: the odometry frame (goals, routes and paths are in it) and the robot's."""
+
+
+class ParameterError(NavkitError):
+    """A ROS parameter of the wrong type or value (one line)."""
+
+
+def param_name(field_name: str) -> str:
+    """ROS parameter of a :class:`NodeConfig` field: ``robot_max_speed`` -> ``robot.max_speed``."""
+    return "robot." + field_name[6:] if field_name.startswith("robot_") else field_name
+
+
+def parameter_defaults() -> dict[str, Any]:
+    """Every parameter of the node and its default value (its type is the default's)."""
+    d = NodeConfig()
+    out: dict[str, Any] = {param_name(f.name): getattr(d, f.name) for f in fields(NodeConfig)}
+    out.update(TOPICS)
+    out.update(FRAMES)
+    return out
+
+
+_TYPE_NAMES = {str: "a string", float: "a number (double)", int: "an integer"}
+
+
+def coerce_parameter(name: str, value: Any, default: Any) -> Any:
+    """``value`` as the type of ``default``, or :class:`ParameterError` naming the parameter:
+    a double accepts an integer (``-p control_rate:=10``); nothing else is converted."""
+    tp = type(default)
+    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
+        return float(value)
+    if tp is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if tp is str and isinstance(value, str):
+        return value
+    got = "not set" if value is None else f"{type(value).__name__} {value!r}"
+    raise ParameterError(f"ROS parameter {name!r}: expected {_TYPE_NAMES[tp]}, got {got}")
+
+
+class NavkitNode(Node):
+    """The node. ``overrides`` are parameter values by name (the CLI's flags); ROS's own
+    ``--ros-args -p name:=value`` overrides reach it through rclpy."""
+
+    def __init__(self, overrides: dict[str, Any] | None = None, **node_kw: Any) -> None:
+        super().__init__(NODE_NAME, **node_kw)
+        defaults = parameter_defaults()
+        overrides = overrides or {}
+        for name in overrides:
+            if name not in defaults:
+                raise ParameterError(f"unknown parameter {name!r}; known: {sorted(defaults)}")
+        values: dict[str, Any] = {}
+        dyn = ParameterDescriptor(dynamic_typing=True)
+        for name, default in defaults.items():
+            p = self.declare_parameter(name, overrides.get(name, default), dyn)
+            values[name] = coerce_parameter(name, p.value, default)
+        self.add_on_set_parameters_callback(self._refuse_changes)
+        kw = {f.name: values[param_name(f.name)] for f in fields(NodeConfig)}
+        try:
+            self.config = NodeConfig(**kw)
+        except ConfigError as e:
+            raise ParameterError(f"ROS parameter {e}") from None
+        self.topics = {k: values[k] for k in TOPICS}
+        self.frames = {k: values[k] for k in FRAMES}
+        if not self.topics["cmd_topic"]:
+            self.topics["cmd_topic"] = (
+                "cmd_vel" if self.config.command_type == "twist" else "cmd_ackermann"
+            )
+        self.core = NavCore(self.config)
+        self.wheelbase = self.core.robot.wheelbase
+        reliable = QoSProfile(depth=10)
+        t = self.topics
+        self.create_subscription(LaserScan, t["scan_topic"], self._on_scan, qos_profile_sensor_data)
+        self.create_subscription(Odometry, t["odom_topic"], self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, t["goal_topic"], self._on_goal, reliable)
+        self.create_subscription(Path, t["route_topic"], self._on_route, reliable)
+        msg_type = Twist if self.config.command_type == "twist" else TwistStamped
+        self.cmd_pub = self.create_publisher(msg_type, t["cmd_topic"], reliable)
+        self.path_pub = self.create_publisher(Path, t["path_topic"], reliable)
+        if self.config.trigger == "timer":
+            self.create_timer(1.0 / self.config.control_rate, self._on_timer)
+        self.timings: collections.deque[tuple[float, float]] = collections.deque(maxlen=100_000)
+        """(node time [s], planning time [s]) of each control step: the node's own work (message
+        conversion, observation, follower, publishing) and the planner's calls in it."""
+        self.last: StepOutput | None = None
+        self._conv = 0.0
+        self._last_status = ""
+        self._pending: float | None = None
+        self.get_logger().info(
+            f"planner {self.config.planner}"
+            + (f", follower {self.core.follower_spec}" if self.core.follower else "")
+            + f", {self.config.control_rate:g} Hz ({self.config.trigger}), commands "
+            f"{self.config.command_type} on {t['cmd_topic']!r}"
+        )
+
+    # -- parameters ------------------------------------------------------------------------
+    def _refuse_changes(self, params: list[Any]) -> SetParametersResult:
+        names = ", ".join(p.name for p in params)
+        return SetParametersResult(
+            successful=False,
+            reason=f"navkit reads its parameters at start; restart the node to change {names}",
+        )
+
+    # -- inputs ----------------------------------------------------------------------------
+    def _on_odom(self, msg: Odometry) -> None:
+        t0 = time.perf_counter()
+        self.core.set_odom(*convert.odom_fields(msg))
+        self._conv += time.perf_counter() - t0
+        if self._pending is not None:
+            self._try_scan_step()
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        t0 = time.perf_counter()
+        scan = convert.scan_from_msg(msg)
+        self.core.set_scan(scan)
+        self._conv += time.perf_counter() - t0
+        if self.config.trigger == "scan":
+            self._pending = scan.stamp
+            self._try_scan_step()
+
+    def _try_scan_step(self) -> None:
+        """``trigger=scan``: step at the scan's stamp with the first odometry at or after it
+        (so a simulator's scan and odometry of one instant are used together, in either
+        arrival order)."""
+        odom = self.core.odom_stamp
+        if self._pending is not None and odom is not None and odom >= self._pending - 1e-9:
+            stamp, self._pending = self._pending, None
+            self._control(stamp)
+
+    def _frame_ok(self, frame: str, what: str) -> bool:
+        if frame in ("", self.frames["odom_frame"]):
+            return True
+        self.get_logger().error(
+            f"{what} in frame {frame!r} ignored: goals and routes must be in "
+            f"{self.frames['odom_frame']!r} (odom_frame; navkit has no tf)"
+        )
+        return False
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        if self._frame_ok(msg.header.frame_id, "goal"):
+            goal = convert.pose_of(msg)
+            self.core.set_goal(goal)
+            self.get_logger().info(f"goal {tuple(goal.round(3))}")
+
+    def _on_route(self, msg: Path) -> None:
+        if not self._frame_ok(msg.header.frame_id, "route"):
+            return
+        poses = convert.path_poses(msg)
+        if not poses:
+            self.core.cancel()
+            self.get_logger().info("empty route: goal cancelled")
+            return
+        self.core.set_goal(poses[-1], poses[:-1])
+        self.get_logger().info(f"route of {len(poses)} poses to {tuple(poses[-1].round(3))}")
+
+    # -- control ---------------------------------------------------------------------------
+    def _on_timer(self) -> None:
+        self._control(convert.stamp_to_sec(self.get_clock().now().to_msg()))
+
+    def _control(self, now: float) -> None:
+        t0 = time.perf_counter()
+        try:
+            out = self.core.step(now)
+        except NavkitError as e:
+            self.get_logger().error(str(e))
+            return
+        if out is None:
+            return
+        if self.config.command_type == "twist":
+            self.cmd_pub.publish(convert.twist_msg(out.v, out.delta, self.wheelbase))
+        else:
+            self.cmd_pub.publish(
+                convert.steering_msg(out.v, out.delta, now, self.frames["base_frame"])
+            )
+        if out.path is not None:
+            self.path_pub.publish(convert.path_msg(out.path, now, self.frames["odom_frame"]))
+        own = time.perf_counter() - t0 - out.plan_time + self._conv
+        self._conv = 0.0
+        self.timings.append((own, out.plan_time))
+        self.last = out
+        if out.status != self._last_status:
+            if out.status == "reached":
+                self.get_logger().info("goal reached")
+            elif out.status == "error":
+                self.get_logger().error(f"planner failed: {out.info.get('error')}; braking")
+            elif out.status == "brake" and "stale" in out.info:
+                self.get_logger().warning(
+                    f"scan or odometry {out.info['stale']:.2f} s old; braking"
+                )
+            self._last_status = out.status
