@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from navkit.agents import AgentContext, ExternalAgents
+from navkit.agents import AgentContext, AgentSpec, ExternalAgents
 from navkit.crowds.orca import (
     OrcaAgents,
     cell_index,
@@ -120,3 +120,28 @@ def test_kernel_equals_the_reference_backend_on_a_large_crowd() -> None:
         np.testing.assert_array_equal(groups[0].positions, groups[1].positions)
         np.testing.assert_array_equal(groups[0].velocities, groups[1].velocities)
     assert groups[0].infeasible_count == groups[1].infeasible_count > 0
+
+
+def test_far_apart_and_non_finite_positions_neither_hang_nor_crash() -> None:
+    """A fourth agent a million kilometres away, at infinity or at NaN: the grid coarsens
+    or falls back to one cell and the step runs; the three finite agents near each other
+    move exactly as the reference backend moves them."""
+    specs = [
+        AgentSpec(start=(x, 0.0), waypoints=((-x, 0.3),), model="orca", radius=0.3)
+        for x in (-2.0, 2.0, 0.5, 3.0)
+    ]
+    ctx = AgentContext(bounds=(-1e13, -10.0, 1e13, 10.0))
+    for extra in ([1e12, 5.0], [np.inf, 0.0], [np.nan, 1.0]):
+        groups = []
+        for backend in ("python", "numba"):
+            g = OrcaAgents(specs, np.random.default_rng(0), params={"backend": backend})
+            g.positions[3] = extra
+            groups.append(g)
+        with np.errstate(invalid="ignore"):
+            for _ in range(5):
+                for g in groups:
+                    g.step(0.1, ctx)
+        assert np.isfinite(groups[1].positions[:3]).all()
+        np.testing.assert_array_equal(groups[0].positions[:3], groups[1].positions[:3])
+    pos = np.array([[0.0, 0.0], [1.0, 0.0], [np.nan, 0.0], [np.inf, 1.0], [1e300, -1e300]])
+    assert _knn(pos, 2.0, 3)[:2] == [[1], [0]]

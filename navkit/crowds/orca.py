@@ -258,7 +258,9 @@ def grid_geometry(
     lo: FloatArray, hi: FloatArray, cell: float
 ) -> tuple[float, float, float, int, int]:  # pragma: no cover - compiled
     """``(x0, y0, inv_cell, nx, ny)`` of a grid with cells of at least ``cell`` [m] covering
-    the boxes ``[lo, hi]`` ``(K, 2)`` (K >= 1); at most ``max(16, 4 K)`` cells."""
+    the boxes ``[lo, hi]`` ``(K, 2)`` (K >= 1); at most ``max(16, 4 K)`` cells. Boxes with a
+    non-finite or astronomically large extent (over 1e15 m) get a single cell (every query
+    then scans all objects: correct, only slower)."""
     k = lo.shape[0]
     x0, y0 = lo[0, 0], lo[0, 1]
     x1, y1 = hi[0, 0], hi[0, 1]
@@ -267,21 +269,21 @@ def grid_geometry(
         y0 = min(y0, lo[i, 1])
         x1 = max(x1, hi[i, 0])
         y1 = max(y1, hi[i, 1])
-    max_cells = max(16, MAX_CELLS_PER_OBJECT * k)
-    while True:
-        nx = int((x1 - x0) / cell) + 1
-        ny = int((y1 - y0) / cell) + 1
-        if nx * ny <= max_cells:
-            break
+    w = x1 - x0
+    h = y1 - y0
+    if not (abs(x0) < 1e15 and abs(y0) < 1e15 and 0.0 <= w < 1e15 and 0.0 <= h < 1e15):
+        return 0.0, 0.0, 1.0, 1, 1  # NaN, inf or huge: one cell holds everything
+    max_cells = float(max(16, MAX_CELLS_PER_OBJECT * k))
+    while (math.floor(w / cell) + 1.0) * (math.floor(h / cell) + 1.0) > max_cells:
         cell *= 2.0
-    return x0, y0, 1.0 / cell, nx, ny
+    return x0, y0, 1.0 / cell, int(w / cell) + 1, int(h / cell) + 1
 
 
 @njit(cache=True)
 def cell_index(x: float, x0: float, inv_cell: float, n: int) -> int:  # pragma: no cover
     """The cell along one axis of coordinate ``x`` [m], clamped to ``0..n-1``."""
     c = math.floor((x - x0) * inv_cell)
-    if c < 0.0:
+    if not c >= 0.0:  # also NaN
         return 0
     if c > n - 1:
         return n - 1
