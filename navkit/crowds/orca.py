@@ -44,9 +44,11 @@ Two backends compute the same velocities bit for bit (tested):
   loops per agent in plain Python floats (numpy's per-call overhead is larger than these
   2-D operations). About 0.6 ms per step for the same scene.
 
-Known limitation (shared with RVO2): an exactly mirror-symmetric crowd, e.g. agents evenly
-on a circle heading for their antipodes, keeps every agent's constraints symmetric about
-its own radial line and jams; any asymmetry (a few centimetres of start jitter) resolves it.
+Known limitations (shared with RVO2, being local collision avoidance): an exactly
+mirror-symmetric crowd, e.g. agents evenly on a circle heading for their antipodes, keeps
+every agent's constraints symmetric about its own radial line and jams; any asymmetry (a few
+centimetres of start jitter) resolves it. Many agents aiming at one point, e.g. a waypoint
+in a narrow door, can wedge there for good.
 
 Units: positions and radii [m], velocities [m/s], times [s].
 """
@@ -101,7 +103,9 @@ class OrcaParams:
     safety_margin: float = 0.05
     """Added to every agent's radius [m] in the agent-agent and agent-robot velocity
     obstacles (a personal-space buffer; CrowdNav's ``safety_space``). Not added for static
-    obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it."""
+    obstacles. Where linearProgram3 must violate half-planes, the buffer absorbs it:
+    measured in dense jams (the 20-agent circle, a crossing, a doorway), no two agents
+    overlap with 0.05 m, while ``0`` (plain RVO2) lets them overlap by up to 6 cm."""
     backend: Literal["numba", "python"] = "numba"
     """``numba``: the compiled kernel (default, about 10x faster); ``python``: the same
     algorithm in numpy and plain Python floats (the reference the tests compare with)."""
