@@ -44,12 +44,12 @@ SPEEDS = (0.2, 0.4, 0.6, 0.8)
 #: second-difference-map model ``sd74k`` and one change, for its 74,070 env steps, so the
 #: reference row is that model, not the shipped default (another action map).
 ABLATION_FRAMES: dict[str, str] = {
-    "path-based frames": "pathrl:checkpoint=sd74k",
-    "sensor-based frames": "pathrl:checkpoint=sensor_frames",
+    "PathRL, path-based frames": "pathrl:checkpoint=sd74k",
+    "PathRL, sensor-based frames": "pathrl:checkpoint=sensor_frames",
 }
 ABLATION_REWARD: dict[str, str] = {
-    "PathRL": "pathrl:checkpoint=sd74k",
-    "PathRL w/o r_straight": "pathrl:checkpoint=no_straight",
+    "PathRL with r_straight": "pathrl:checkpoint=sd74k",
+    "PathRL without r_straight": "pathrl:checkpoint=no_straight",
 }
 #: Our own ablation (not in the paper): how the action maps to the control points.
 ABLATION_ACTION_MAP: dict[str, str] = {
@@ -135,6 +135,12 @@ def default_tables() -> tuple[TableSpec, ...]:
             t1_scen,
             ("SUCC", "CUR", "LEN", "TIME"),
             PAPER_TABLE1,
+            note="The methods: PathRL outputs a short Bézier path every decision, driven by "
+            "its pure-pursuit follower; PPO, SAC and PSD output speed and steering every 0.1 s "
+            "(PSD with a pedestrian map); TEB is a timed-elastic-band trajectory optimiser and "
+            "OMPL a sampling planner (BIT*) whose paths pure pursuit drives, neither learned. "
+            "Every learned method is its shipped checkpoint (model cards on the documentation's "
+            "*Models* page).",
         ),
         TableSpec(
             "table2",

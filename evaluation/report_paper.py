@@ -86,19 +86,39 @@ PAPER_TABLE3: PaperCells = {
     ("long_routes", "TEB"): {"SUCC": 0.750, "NCOLL": 8, "TIME": 79.606},
 }
 PAPER_TABLE4: PaperCells = {
-    ("dyn4x4", "path-based frames"): {"SUCC": 0.889, "CUR": 0.993, "LEN": 8.758, "TIME": 12.632},
-    ("dyn4x4", "sensor-based frames"): {"SUCC": 0.837, "CUR": 1.469, "LEN": 7.905, "TIME": 11.590},
+    ("dyn4x4", "PathRL, path-based frames"): {
+        "SUCC": 0.889,
+        "CUR": 0.993,
+        "LEN": 8.758,
+        "TIME": 12.632,
+    },
+    ("dyn4x4", "PathRL, sensor-based frames"): {
+        "SUCC": 0.837,
+        "CUR": 1.469,
+        "LEN": 7.905,
+        "TIME": 11.590,
+    },
 }
 PAPER_TABLE5: PaperCells = {
-    ("static24", "PathRL"): {"SUCC": 0.968, "CUR": 0.772, "LEN": 5.281, "TIME": 8.249},
-    ("static24", "PathRL w/o r_straight"): {
+    ("static24", "PathRL with r_straight"): {
+        "SUCC": 0.968,
+        "CUR": 0.772,
+        "LEN": 5.281,
+        "TIME": 8.249,
+    },
+    ("static24", "PathRL without r_straight"): {
         "SUCC": 0.936,
         "CUR": 2.014,
         "LEN": 7.227,
         "TIME": 11.460,
     },
-    ("dyn4x4", "PathRL"): {"SUCC": 0.889, "CUR": 0.904, "LEN": 8.758, "TIME": 12.632},
-    ("dyn4x4", "PathRL w/o r_straight"): {
+    ("dyn4x4", "PathRL with r_straight"): {
+        "SUCC": 0.889,
+        "CUR": 0.904,
+        "LEN": 8.758,
+        "TIME": 12.632,
+    },
+    ("dyn4x4", "PathRL without r_straight"): {
         "SUCC": 0.847,
         "CUR": 2.461,
         "LEN": 9.408,
