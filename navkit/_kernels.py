@@ -252,3 +252,203 @@ def boxes_clearance(
     for i in range(boxes.shape[0]):
         out[i] = box_clearance(boxes[i], circles, rects, width, height, walls)
     return out
+
+
+# -- occupancy grids (navkit.maps) ---------------------------------------------------------
+# A grid ``solid[i, j]`` (uint8, 1 = solid) has square cells of side ``res`` [m]; cell (i, j)
+# covers [i res, (i + 1) res] x [j res, (j + 1) res]. Outside the grid counts as solid.
+
+
+@njit(cache=True)
+def grid_laser_scan(
+    ox: float,
+    oy: float,
+    theta: float,
+    angles: FloatArray,
+    solid: np.ndarray,
+    skip: FloatArray,
+    res: float,
+    max_range: float,
+) -> FloatArray:  # pragma: no cover - compiled
+    """Ranges [m] of beams at ``angles`` (robot frame) from the sensor pose to the first solid
+    cell (its square's boundary, exactly), ``max_range`` if none is met.
+
+    Each beam alternates two moves: where the cell's ``skip`` distance (free space around it,
+    :attr:`navkit.maps.OccupancyMap.skip`) exceeds a cell, it jumps that far; otherwise it
+    steps to the next cell boundary (Amanatides-Woo traversal). The jumps make open space
+    cheap; the steps make the hit distance exact."""
+    nb = angles.shape[0]
+    nx = solid.shape[0]
+    ny = solid.shape[1]
+    out = np.full(nb, max_range)
+    inv = 1.0 / res
+    i0 = math.floor(ox * inv)
+    j0 = math.floor(oy * inv)
+    if i0 < 0 or j0 < 0 or i0 >= nx or j0 >= ny or solid[i0, j0] != 0:
+        out[:] = 0.0
+        return out
+    for b in range(nb):
+        a = theta + angles[b]
+        ux = math.cos(a)
+        uy = math.sin(a)
+        t = 0.0
+        while t < max_range:
+            px = ox + t * ux
+            py = oy + t * uy
+            i = math.floor(px * inv)
+            j = math.floor(py * inv)
+            if i < 0 or j < 0 or i >= nx or j >= ny or solid[i, j] != 0:
+                break
+            s = skip[i, j]
+            if s > res:
+                t += s
+                continue
+            # Exit of the current cell along the ray.
+            tx = math.inf
+            if ux > 0.0:
+                tx = ((i + 1) * res - px) / ux
+            elif ux < 0.0:
+                tx = (i * res - px) / ux
+            ty = math.inf
+            if uy > 0.0:
+                ty = ((j + 1) * res - py) / uy
+            elif uy < 0.0:
+                ty = (j * res - py) / uy
+            te = min(tx, ty)
+            # Step just past the boundary so the next cell is the neighbour entered.
+            t += max(te, 0.0) + 1e-9
+        if t < out[b]:
+            out[b] = max(t, 0.0)
+    return out
+
+
+@njit(cache=True)
+def _box_square_distance(
+    box: FloatArray, cx: float, cy: float, half: float
+) -> float:  # pragma: no cover - compiled
+    """Distance [m] from the oriented box (5,) to the axis-aligned square of centre (cx, cy)
+    and half side ``half``; 0 when they overlap."""
+    sq = np.empty(5)
+    sq[0] = cx
+    sq[1] = cy
+    sq[2] = 2.0 * half
+    sq[3] = 2.0 * half
+    sq[4] = 0.0
+    return _box_box_distance(box, sq)
+
+
+@njit(cache=True)
+def grid_box_clearance(
+    box: FloatArray, solid: np.ndarray, distance: FloatArray, res: float, cap: float
+) -> float:  # pragma: no cover - compiled
+    """Distance [m] from the oriented box (5,) to the nearest solid cell square (0 when
+    touching or overlapping; outside the grid is solid).
+
+    ``distance`` is each cell centre's distance to the nearest solid cell centre. With ``d0``
+    that distance at the box centre's cell and ``rb`` the box's bounding radius, the nearest
+    solid square lies within ``d0 + rb + sqrt(2) res`` of the centre, so only cells that
+    close are tested (exactly, square against box). Beyond ``cap`` [m] the lower bound
+    ``d0 - sqrt(2) res - rb`` is returned instead of the exact value."""
+    nx = solid.shape[0]
+    ny = solid.shape[1]
+    inv = 1.0 / res
+    c = math.cos(box[4])
+    s = math.sin(box[4])
+    hx = 0.5 * box[2]
+    hy = 0.5 * box[3]
+    # Outside the grid is solid: the box's corners must lie inside it.
+    p = _corners(box[0], box[1], c, s, hx, hy)
+    edge = math.inf
+    for k in range(4):
+        edge = min(edge, p[k, 0], p[k, 1], nx * res - p[k, 0], ny * res - p[k, 1])
+    edge = max(edge, 0.0)
+    i0 = math.floor(box[0] * inv)
+    j0 = math.floor(box[1] * inv)
+    if i0 < 0 or j0 < 0 or i0 >= nx or j0 >= ny or solid[i0, j0] != 0:
+        return 0.0
+    rb = math.sqrt(hx * hx + hy * hy)
+    d0 = distance[i0, j0]
+    lower = d0 - math.sqrt(2.0) * res - rb
+    if lower >= cap:
+        return min(lower, edge)
+    reach = d0 + rb + math.sqrt(2.0) * res
+    ri = math.ceil(reach * inv) + 1
+    best = edge
+    half = 0.5 * res
+    for i in range(max(i0 - ri, 0), min(i0 + ri + 1, nx)):
+        xc = (i + 0.5) * res
+        for j in range(max(j0 - ri, 0), min(j0 + ri + 1, ny)):
+            if solid[i, j] == 0:
+                continue
+            yc = (j + 0.5) * res
+            dx = xc - box[0]
+            dy = yc - box[1]
+            # Lower bound: centre distance minus the two bounding radii.
+            if math.sqrt(dx * dx + dy * dy) - rb - 0.7072 * res >= best:
+                continue
+            d = _box_square_distance(box, xc, yc, half)
+            if d < best:
+                best = d
+                if best <= 0.0:
+                    return 0.0
+    return best
+
+
+@njit(cache=True)
+def grid_boxes_clearance(
+    boxes: FloatArray, solid: np.ndarray, distance: FloatArray, res: float, cap: float
+) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`grid_box_clearance` of each box of ``boxes`` (N, 5): (N,) [m]."""
+    out = np.empty(boxes.shape[0])
+    for k in range(boxes.shape[0]):
+        out[k] = grid_box_clearance(boxes[k], solid, distance, res, cap)
+    return out
+
+
+@njit(cache=True)
+def grid_rectangles(solid: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Decompose the solid cells into disjoint axis-aligned rectangles ``(K, 4)`` of cell
+    index ranges ``(i0, i1, j0, j1)`` (end exclusive): for each row ``j`` (fixed y) the maximal
+    runs of solid cells along x; a run identical to a run of the row below extends that
+    rectangle instead of starting a new one."""
+    nx = solid.shape[0]
+    ny = solid.shape[1]
+    cap = 1024
+    out = np.empty((cap, 4), dtype=np.int64)
+    n = 0
+    # Open rectangles: indexed by run start i0 (at most one run starts at each i per row).
+    open_end = np.full(nx, -1, dtype=np.int64)  # i1 of the open rectangle starting at i0
+    open_id = np.full(nx, -1, dtype=np.int64)
+    new_end = np.full(nx, -1, dtype=np.int64)
+    new_id = np.full(nx, -1, dtype=np.int64)
+    for j in range(ny):
+        new_end[:] = -1
+        new_id[:] = -1
+        i = 0
+        while i < nx:
+            if solid[i, j] == 0:
+                i += 1
+                continue
+            a = i
+            while i < nx and solid[i, j] != 0:
+                i += 1
+            if open_end[a] == i:
+                k = open_id[a]
+                out[k, 3] = j + 1
+            else:
+                if n == cap:
+                    cap *= 2
+                    grown = np.empty((cap, 4), dtype=np.int64)
+                    grown[:n] = out[:n]
+                    out = grown
+                k = n
+                out[k, 0] = a
+                out[k, 1] = i
+                out[k, 2] = j
+                out[k, 3] = j + 1
+                n += 1
+            new_end[a] = i
+            new_id[a] = k
+        open_end[:] = new_end
+        open_id[:] = new_id
+    return out[:n].copy()

@@ -135,6 +135,9 @@ class Observation:
     """The path being followed (for path planners), with the robot's progress on it."""
     robot_index: int = 0
     """Which robot this is, in multi-robot scenes."""
+    route: FloatArray | None = None
+    """The global route ``(N, 3)`` when the host runs one (:mod:`navkit.routes`); ``goal`` and
+    ``relative_goal`` are then the sub-goal on it."""
 
 
 @dataclass

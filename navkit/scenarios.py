@@ -19,6 +19,20 @@ Families (:func:`make_scenario`), each a pure function of ``(family, seed)``:
 ``long_routes_static`` the same routes and obstacles without pedestrians.
 ==============  =================================================================
 
+Map families (:data:`MAP_FAMILIES`): the shipped building maps (``navkit/data/maps``,
+:mod:`navkit.maps`) with ``route: auto``; the seed picks one of the family's routes
+(:data:`MAP_ROUTES`, ``seed % n``) and, for the crowd families, the pedestrians.
+
+===================  ============================================================
+``office``           office floor, 24 m x 16 m, 8 rooms off a corridor; 3 routes.
+``warehouse``        warehouse, 30 m x 20 m, racks with 1.6 m aisles; 3 routes.
+``hall``             hall, 20 m x 20 m, 16 pillars and two screens; 2 routes.
+``warehouse_crowd``  2 warehouse routes with 25-35 social-force pedestrians.
+``hall_crowd``       the 2 hall routes with 25-35 social-force pedestrians.
+===================  ============================================================
+
+Together they are 8 static routes and 4 crowded ones, as the paper's Table III.
+
 Random obstacles: half are placed near the start-goal segment (within 1.2 m of it) so they
 matter, the rest uniformly; none within 0.6 m of the start or goal. Every generated scene is
 checked for a collision-free corridor between start and goal on a grid inflated by the
@@ -30,7 +44,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -38,6 +52,10 @@ from navkit.agents import AgentSpec
 from navkit.config import ConfigError, from_mapping, require, to_mapping
 from navkit.geometry import box_collides, point_circle_distance, point_rect_distance, wrap_angle
 from navkit.robot import RobotConfig, footprint_box
+from navkit.routes import ROUTE_MODES, RouteConfig
+
+if TYPE_CHECKING:
+    from navkit.maps import OccupancyMap
 
 Pose = tuple[float, float, float]
 
@@ -83,6 +101,16 @@ class Scenario:
     """Goal reached when the rear-axle centre is within this distance [m] of the goal."""
     robot: RobotConfig = field(default_factory=RobotConfig)
     """Robot geometry and limits (all robots of the scene share them)."""
+    map: str | None = None
+    """A ROS ``map_server`` YAML file (:mod:`navkit.maps`) as the static world, the circles
+    and boxes on top; the arena is then the map's extent. A relative path in a scenario file
+    is relative to that file."""
+    route: str | tuple[tuple[float, float], ...] = "none"
+    """Global route (:mod:`navkit.routes`): ``none`` (planners get the goal itself), ``auto``
+    (the global planner's route on the known static world) or waypoints ``[[x, y], ...]``
+    [m] between the start and the goal (one-robot scenes)."""
+    route_config: RouteConfig = field(default_factory=RouteConfig)
+    """Global planner and sub-goal parameters."""
     name: str = "custom"
     family: str = "custom"
     seed: int = 0
@@ -129,6 +157,24 @@ class Scenario:
             )
         circles = np.array(self.circles, dtype=float).reshape(-1, 3)
         rects = np.array(self.rects, dtype=float).reshape(-1, 5)
+        if isinstance(self.route, str):
+            require(
+                self.route in ROUTE_MODES,
+                "route",
+                f"must be one of {list(ROUTE_MODES)} or a list of [x, y] waypoints, "
+                f"got {self.route!r}",
+            )
+        else:
+            require(
+                len(self.robots) == 1,
+                "route",
+                "explicit waypoints need a one-robot scene (use route: auto for several)",
+            )
+            for j, wp in enumerate(self.route):
+                require(inside(*wp), f"route[{j}]", f"{wp} is outside the arena")
+        grid = self.occupancy_map()
+        if grid is not None:
+            _check_map_arena(self, grid)
         for i, rs in enumerate(self.robots):
             for what in ("start", "goal"):
                 pose = getattr(rs, what)
@@ -140,6 +186,8 @@ class Scenario:
                         f"{where}: the robot at {tuple(pose)} overlaps "
                         f"{_which_obstacle(box, circles, rects)}"
                     )
+                if grid is not None:
+                    _check_box_on_map(grid, box, where, pose)
         for i, a in enumerate(self.agents):
             for j, wp in enumerate(a.waypoints):
                 require(inside(*wp), f"agents[{i}].waypoints[{j}]", f"{wp} is outside the arena")
@@ -154,6 +202,24 @@ class Scenario:
                 raise ConfigError(f"{where}: agent at {a.start} overlaps a static disc")
             if len(rects) and (point_rect_distance(p[None], rects) < a.radius).any():
                 raise ConfigError(f"{where}: agent at {a.start} overlaps a static box")
+            if grid is not None and _disc_clearance_on_map(grid, p, a.radius) <= 0.0:
+                raise ConfigError(
+                    f"{where}: agent at {a.start} overlaps an occupied or unknown cell of "
+                    f"map {self.map!r}"
+                )
+        if grid is not None and any(a.model == "orca" for a in self.agents):
+            raise ConfigError(
+                "agents: ORCA agents cannot see map walls yet; use model social_force "
+                "(or waypoint) in a scene with a map"
+            )
+
+    def occupancy_map(self) -> OccupancyMap | None:
+        """The scene's :class:`~navkit.maps.OccupancyMap` (loaded once per file), or None."""
+        if self.map is None:
+            return None
+        from navkit.maps import cached_map
+
+        return cached_map(self.map)
 
     @property
     def circles_array(self) -> np.ndarray:
@@ -179,6 +245,50 @@ def _check_box_in_arena(box: np.ndarray, w: float, h: float, where: str, pose: A
         )
 
 
+def _check_map_arena(sc: Scenario, grid: OccupancyMap) -> None:
+    if abs(sc.arena[0] - grid.width) > 1e-6 or abs(sc.arena[1] - grid.height) > 1e-6:
+        raise ConfigError(
+            f"arena: {sc.arena} differs from the extent ({grid.width:g}, {grid.height:g}) m of "
+            f"map {sc.map!r}; leave arena out of a scene with a map"
+        )
+
+
+def _check_box_on_map(grid: OccupancyMap, box: np.ndarray, where: str, pose: Any) -> None:
+    """Refuse a footprint that touches a solid cell, naming the cell and its state."""
+    from navkit.geometry import rect_corners
+    from navkit.maps import OCCUPIED
+
+    if grid.box_clearance(box) > 0.0:
+        return
+    h = grid.resolution
+    c = rect_corners(box[None])[0]
+    i0, j0 = np.floor(c.min(axis=0) / h).astype(int)
+    i1, j1 = np.floor(c.max(axis=0) / h).astype(int)
+    for i in range(i0, i1 + 1):
+        for j in range(j0, j1 + 1):
+            inside = 0 <= i < grid.nx and 0 <= j < grid.ny
+            state = int(grid.cells[i, j]) if inside else -1
+            if inside and state == 0:
+                continue
+            cell = np.array([[(i + 0.5) * h, (j + 0.5) * h, h, h, 0.0]])
+            if box_collides(box, np.zeros((0, 3)), cell):
+                what = "occupied" if state == OCCUPIED else "unknown"
+                raise ConfigError(
+                    f"{where}: the robot at {tuple(pose)} overlaps an {what} cell "
+                    f"({i}, {j}) of map {grid.source!r}"
+                )
+    raise ConfigError(
+        f"{where}: the robot at {tuple(pose)} touches a solid cell of map {grid.source!r}"
+    )
+
+
+def _disc_clearance_on_map(grid: OccupancyMap, p: np.ndarray, radius: float) -> float:
+    c = grid.cell_of(float(p[0]), float(p[1]))
+    if c is None:
+        return 0.0
+    return float(grid.distance[c]) - grid.resolution / math.sqrt(2.0) - radius
+
+
 def _which_obstacle(box: np.ndarray, circles: np.ndarray, rects: np.ndarray) -> str:
     for j in range(len(circles)):
         if box_collides(box, circles[j : j + 1], rects[:0]):
@@ -194,8 +304,26 @@ def _which_obstacle(box: np.ndarray, circles: np.ndarray, rects: np.ndarray) -> 
 # ---------------------------------------------------------------------------------------
 
 
-def scenario_from_dict(data: Any, where: str = "scenario") -> Scenario:
-    """Validate and build a :class:`Scenario` from plain data (e.g. parsed YAML)."""
+def scenario_from_dict(
+    data: Any, where: str = "scenario", base: str | Path | None = None
+) -> Scenario:
+    """Validate and build a :class:`Scenario` from plain data (e.g. parsed YAML).
+
+    With a ``map``, a relative map path is taken relative to ``base`` (the scenario file's
+    folder) and a missing ``arena`` is the map's extent."""
+    if isinstance(data, dict) and isinstance(data.get("map"), str):
+        from navkit.maps import cached_map
+
+        data = dict(data)
+        mp = Path(data["map"])
+        if not mp.is_absolute() and base is not None:
+            mp = Path(base) / mp
+        data["map"] = str(mp)
+        try:
+            grid = cached_map(mp)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: map: {e}") from None
+        data.setdefault("arena", [grid.width, grid.height])
     return from_mapping(Scenario, data, where)
 
 
@@ -211,7 +339,7 @@ def load_scenario(path: str | Path) -> Scenario:
     data = load_yaml(p, "scenario file")
     if data is None:
         raise ConfigError(f"{p}: the file is empty")
-    return scenario_from_dict(data, where=str(p))
+    return scenario_from_dict(data, where=str(p), base=p.parent)
 
 
 def save_scenario(scenario: Scenario, path: str | Path) -> None:
@@ -235,6 +363,44 @@ FAMILIES: dict[str, str] = {
     "agents8": "8 robots swapping across a circle (self-play), 4 static obstacles",
     "long_routes": "20 m x 20 m, 12-16 m route, 8 obstacles, 25-35 wandering pedestrians",
     "long_routes_static": "the long routes and obstacles without pedestrians",
+}
+
+MAP_FAMILIES: dict[str, str] = {
+    "office": "office floor map (24 m x 16 m, 8 rooms off a corridor), 3 routes, route auto",
+    "warehouse": "warehouse map (30 m x 20 m, racks and 1.6 m aisles), 3 routes, route auto",
+    "hall": "hall map (20 m x 20 m, 16 pillars), 2 routes, route auto",
+    "warehouse_crowd": "warehouse map, 2 routes, 25-35 social-force pedestrians, route auto",
+    "hall_crowd": "hall map, 2 routes, 25-35 social-force pedestrians, route auto",
+}
+
+MAPS_DIR = Path(__file__).parent / "data" / "maps"
+"""The shipped building maps (``<name>.yaml`` and ``<name>.png``, :mod:`navkit.maps`)."""
+
+#: Routes (start, goal) of the map families, in scene coordinates [m, m, rad]; a family's
+#: seed picks route ``seed % len(routes)``. Together: 8 static routes and 4 crowded ones.
+MAP_ROUTES: dict[str, tuple[tuple[Pose, Pose], ...]] = {
+    "office": (
+        ((2.0, 6.0, 0.0), (21.0, 15.0, math.pi / 2)),
+        ((9.5, 1.7, math.pi / 2), (16.5, 11.5, math.pi / 2)),
+        ((23.0, 8.5, math.pi), (2.5, 15.0, math.pi / 2)),
+    ),
+    "warehouse": (
+        ((2.0, 5.5, math.pi / 2), (14.1, 15.5, math.pi / 2)),
+        ((28.5, 11.0, math.pi), (6.3, 4.5, -math.pi / 2)),
+        ((2.5, 19.3, 0.0), (24.5, 1.7, 0.0)),
+    ),
+    "hall": (
+        ((2.0, 2.0, math.pi / 4), (19.0, 19.0, math.pi / 4)),
+        ((2.0, 18.5, 0.0), (18.5, 2.5, -math.pi / 2)),
+    ),
+    "warehouse_crowd": (
+        ((2.0, 5.5, math.pi / 2), (14.1, 15.5, math.pi / 2)),
+        ((2.5, 19.3, 0.0), (24.5, 1.7, 0.0)),
+    ),
+    "hall_crowd": (
+        ((2.0, 2.0, math.pi / 4), (19.0, 19.0, math.pi / 4)),
+        ((2.0, 18.5, 0.0), (18.5, 2.5, -math.pi / 2)),
+    ),
 }
 
 
@@ -427,10 +593,12 @@ def make_scenario(
     ``pedestrian_models`` overrides the behaviour models of generated pedestrians (the
     default alternates ORCA and social force, as the paper's scenes).
     """
+    if family in MAP_FAMILIES:
+        return _map_scenario(family, seed)
     if family not in FAMILIES:
         raise ConfigError(
             f"scenario: unknown family {family!r}; known families are "
-            f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+            f"{sorted(FAMILIES) + sorted(MAP_FAMILIES)} (or give a path to a YAML file)"
         )
     models = pedestrian_models or PEDESTRIAN_MODELS
     for attempt in range(1000):
@@ -443,6 +611,66 @@ def make_scenario(
         if all(corridor_exists(sc, r.start, r.goal) for r in sc.robots):
             return sc
     raise ConfigError(f"scenario: could not generate {family} for seed {seed}")
+
+
+def _map_scenario(family: str, seed: int) -> Scenario:
+    """A map family's scene: the shipped map, route ``seed % n`` with ``route: auto`` and,
+    for the crowd families, 25-35 social-force pedestrians walking back and forth between
+    two points in sight of each other (the map's walls are boxes to them)."""
+    name = family.removesuffix("_crowd")
+    routes = MAP_ROUTES[family]
+    start, goal = routes[seed % len(routes)]
+    sc = scenario_from_dict(
+        {
+            "map": str(MAPS_DIR / f"{name}.yaml"),
+            "robots": [{"start": list(start), "goal": list(goal)}],
+            "route": "auto",
+            "time_limit": 180.0,
+            "name": f"{family}-{seed}",
+            "family": family,
+            "seed": seed,
+        },
+        where=f"scenario {family}",
+    )
+    if not family.endswith("_crowd"):
+        return sc
+    grid = sc.occupancy_map()
+    assert grid is not None
+    rng = np.random.default_rng([seed, sum(map(ord, family))])
+    n = int(rng.integers(25, 36))
+    keep = np.array([start[:2], goal[:2]])
+    agents: list[AgentSpec] = []
+    placed: list[np.ndarray] = []
+    for _ in range(200 * n):
+        if len(agents) == n:
+            break
+        radius = float(rng.uniform(0.15, 0.25))
+        p0 = rng.uniform((0.0, 0.0), sc.arena)
+        if _disc_clearance_on_map(grid, p0, radius + 0.2) <= 0.0:
+            continue
+        if np.hypot(*(keep - p0).T).min() < 1.5:
+            continue
+        if any(np.hypot(*(q - p0)) < 0.8 for q in placed):
+            continue
+        ang = rng.uniform(-math.pi, math.pi)
+        p1 = p0 + rng.uniform(2.0, 6.0) * np.array((math.cos(ang), math.sin(ang)))
+        if not (0.0 < p1[0] < sc.arena[0] and 0.0 < p1[1] < sc.arena[1]):
+            continue
+        pts = p0[None] + np.linspace(0.0, 1.0, 40)[:, None] * (p1 - p0)[None]
+        if min(_disc_clearance_on_map(grid, q, radius + 0.1) for q in pts) <= 0.0:
+            continue
+        placed.append(p0)
+        agents.append(
+            AgentSpec(
+                start=(float(p0[0]), float(p0[1])),
+                waypoints=((float(p1[0]), float(p1[1])), (float(p0[0]), float(p0[1]))),
+                model="social_force",
+                speed=float(rng.uniform(0.3, 0.7)),
+                radius=radius,
+                on_arrival="loop",
+            )
+        )
+    return replace(sc, agents=tuple(agents))
 
 
 def _generate(
@@ -520,11 +748,11 @@ def _generate(
 
 def resolve_scenario(name_or_path: str, seed: int) -> Scenario:
     """A family name (generated for ``seed``) or a path to a scenario YAML file."""
-    if name_or_path in FAMILIES:
+    if name_or_path in FAMILIES or name_or_path in MAP_FAMILIES:
         return make_scenario(name_or_path, seed)
     if name_or_path.endswith((".yaml", ".yml")) or Path(name_or_path).exists():
         return load_scenario(name_or_path)
     raise ConfigError(
         f"scenario: unknown family {name_or_path!r}; known families are "
-        f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+        f"{sorted(FAMILIES) + sorted(MAP_FAMILIES)} (or give a path to a YAML file)"
     )

@@ -17,6 +17,13 @@ laser and by discs of their bounding radius for the reactive agents). By default
 of a robot ends at its first collision; with ``stop_on_collision=False`` (the paper's long
 routes) collisions are counted as events (a new event when contact starts) and it goes on.
 Robots that have finished are removed from the world.
+
+Global routes (:mod:`navkit.routes`): in a scene with ``route: auto`` or waypoints (or with
+``route="auto"`` given to :func:`run_episode`), each robot has a route on the known static
+world, and every observation's ``goal`` and ``relative_goal`` are its sub-goal on that route,
+chosen by the one rule of :class:`navkit.routes.SubgoalTracker`; ``Observation.route`` holds
+the route. Success is still the scene's goal. A robot for which the global planner finds no
+route ends at once with the outcome ``no_route`` (plan status ``route_no_path``).
 """
 
 from __future__ import annotations
@@ -29,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navkit._kernels import box_clearance, laser_scan
+from navkit._kernels import box_clearance, grid_laser_scan, laser_scan
 from navkit.agents import ExternalAgents
 from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
 from navkit.paths import TrackedPath
@@ -44,6 +51,15 @@ from navkit.planning import (
     PlanStatus,
 )
 from navkit.robot import AckermannRobot, RobotState
+from navkit.routes import (
+    NO_ROUTE_STATUS,
+    ROUTE_MODES,
+    ClearanceGrid,
+    SubgoalTracker,
+    clearance_grid,
+    plan_route,
+    waypoint_route,
+)
 from navkit.scenarios import Scenario
 from navkit.sensing import CostmapRenderer, Laser, SensorConfig, relative_goal
 from navkit.world import World
@@ -61,6 +77,8 @@ class Outcome(enum.Enum):
     """The follower or planner produced a non-finite command."""
     PLANNER_ERROR = "planner_error"
     """The planner or follower raised an exception (recorded in ``Episode.error``)."""
+    NO_ROUTE = "no_route"
+    """The global planner found no route from the start to the goal (routed scenes only)."""
 
     @property
     def is_collision(self) -> bool:
@@ -117,6 +135,8 @@ class Episode:
     error: str | None = None
     goal: FloatArray = field(default_factory=lambda: np.zeros(3))
     scene: SceneLog | None = None
+    route: FloatArray | None = None
+    """``(N, 3)`` the robot's first global route (routed scenes), else None."""
 
     @property
     def success(self) -> bool:
@@ -128,12 +148,24 @@ class Episode:
         return len(self.commands) * self.dt
 
 
+_CLEARANCE_CACHE: dict[tuple[object, ...], ClearanceGrid] = {}
+"""Clearance grids of routed scenes, keyed by the static world (shared by its episodes)."""
+
+
 class Simulation:
     """World + robots + sensors of one scenario, stepped one control period at a time."""
 
     def __init__(
-        self, scenario: Scenario, sensor: SensorConfig | None = None, seed: int | None = None
+        self,
+        scenario: Scenario,
+        sensor: SensorConfig | None = None,
+        seed: int | None = None,
+        route: str | None = None,
     ) -> None:
+        """``route`` (``"auto"`` / ``"none"``) overrides the scenario's ``route``."""
+        if route is not None and route not in ROUTE_MODES:
+            raise ValueError(f"route must be one of {list(ROUTE_MODES)}, got {route!r}")
+        self.route_mode = scenario.route if route is None else route
         self.scenario = scenario
         self.sensor = sensor or SensorConfig()
         self.robot_config = scenario.robot
@@ -161,6 +193,43 @@ class Simulation:
         self._in_contact = [False] * len(self.robots)
         self._table_step = -1
         self._table: tuple[FloatArray, FloatArray] = (np.zeros((0, 5)), np.zeros((0, 2)))
+        self.trackers: list[SubgoalTracker | None] = [None] * len(self.robots)
+        self.route_failed = [False] * len(self.robots)
+        if self.route_mode != "none":
+            self._make_routes()
+
+    def _clearance_grid(self) -> ClearanceGrid:
+        """The static world's clearance grid, shared by the episodes of one scene."""
+        sc = self.scenario
+        grid = self.world.grid
+        key = (
+            sc.arena,
+            sc.circles,
+            sc.rects,
+            sc.route_config.resolution,
+            None if grid is None else grid.fingerprint(),
+        )
+        cg = _CLEARANCE_CACHE.get(key)
+        if cg is None:
+            if len(_CLEARANCE_CACHE) > 8:
+                _CLEARANCE_CACHE.clear()
+            cg = clearance_grid(sc, grid, sc.route_config)
+            _CLEARANCE_CACHE[key] = cg
+        return cg
+
+    def _make_routes(self) -> None:
+        sc = self.scenario
+        cfg = sc.route_config
+        cg = self._clearance_grid()
+        for i, r in enumerate(sc.robots):
+            start = np.array(r.start, dtype=float)
+            goal = self.goals[i]
+            if isinstance(self.route_mode, str):
+                route = plan_route(cg, start, goal, cfg)
+            else:
+                route = waypoint_route(start, np.array(self.route_mode, dtype=float), goal)
+            self.route_failed[i] = route is None
+            self.trackers[i] = SubgoalTracker(cg, goal, cfg, route)
 
     # -- observations --------------------------------------------------------------------
     def sensor_pose(self, i: int) -> tuple[float, float, float]:
@@ -205,7 +274,7 @@ class Simulation:
             boxes = self._other_robot_boxes(i)
             if len(boxes):
                 rects = np.concatenate((rects, boxes))
-        return laser_scan(
+        ranges = laser_scan(
             x,
             y,
             th,
@@ -217,6 +286,31 @@ class Simulation:
             w.walls,
             self.sensor.max_range,
         )
+        if w.grid is not None:
+            g = w.grid
+            ranges = np.minimum(
+                ranges,
+                grid_laser_scan(
+                    x,
+                    y,
+                    th,
+                    self.laser.angles,
+                    g.solid,
+                    g.skip,
+                    g.resolution,
+                    self.sensor.max_range,
+                ),
+            )
+        return ranges
+
+    def goal_for(self, i: int) -> FloatArray:
+        """The goal robot ``i``'s planner is given: its sub-goal on the route in a routed
+        scene, else the scene's goal."""
+        tr = self.trackers[i]
+        if tr is None:
+            return self.goals[i]
+        st = self.robots[i].state
+        return tr.subgoal(st.x, st.y, self.time)
 
     def observe(
         self, i: int, costmap: bool = False, oracle: bool = False, path: TrackedPath | None = None
@@ -250,7 +344,11 @@ class Simulation:
                 seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < rng
                 pos, vel, rad = pos[seen], vel[seen], rad[seen]
                 kinds = tuple(k for k, s in zip(kinds, seen, strict=True) if s)
-        goal = self.goals[i]
+        if w.grid is not None:
+            mr = w.grid.rects if oracle else w.grid.rects_near(x, y, self.sensor.sensor_range)
+            rects = np.concatenate((rects, mr)) if len(rects) else mr
+        goal = self.goal_for(i)
+        tr = self.trackers[i]
         return Observation(
             time=self.time,
             state=st.copy(),
@@ -265,6 +363,7 @@ class Simulation:
             bounds=w.bounds,
             path=path,
             robot_index=i,
+            route=None if tr is None or tr.route is None else tr.route.poses,
         )
 
     # -- stepping ------------------------------------------------------------------------
@@ -346,18 +445,20 @@ def run_episode(
     follower_id: str | None = None,
     record_scene: bool = True,
     max_steps: int | None = None,
+    route: str | None = None,
 ) -> list[Episode]:
     """Run every robot of ``scenario`` to its end; one :class:`Episode` per robot.
 
     Each robot gets its own deep copy of ``planner`` (and of ``follower``), reset with the
     same ``seed`` (default: the scenario's) and its robot index. Path planners need a
     ``follower``; when none is given, the planner's ``preferred_follower`` is made (pure
-    pursuit when it names none).
+    pursuit when it names none). ``route`` (``"auto"`` / ``"none"``) overrides the scene's
+    ``route`` setting.
     """
     from navkit.registry import follower_spec_for, make_follower
 
     seed = scenario.seed if seed is None else seed
-    sim = Simulation(scenario, sensor, seed)
+    sim = Simulation(scenario, sensor, seed, route)
     n = len(sim.robots)
     dt = scenario.robot.dt
     if planner.kind == "path" and follower is None:
@@ -411,6 +512,17 @@ def run_episode(
             outcome[i] = Outcome.PLANNER_ERROR
             errors[i] = traceback.format_exc(limit=5)
             sim.active[i] = False
+        if sim.route_failed[i] and outcome[i] is None:
+            outcome[i] = Outcome.NO_ROUTE
+            errors[i] = (
+                f"no route from {tuple(round(float(v), 3) for v in scenario.robots[i].start)} "
+                f"to the goal {tuple(round(float(v), 3) for v in sim.goals[i])}"
+            )
+            statuses[i][NO_ROUTE_STATUS] = 1
+            sim.active[i] = False
+    first_routes = [
+        None if t is None or t.route is None else t.route.poses.copy() for t in sim.trackers
+    ]
     log_scene()
     limit = round(scenario.time_limit / dt)
     if max_steps is not None:
@@ -476,6 +588,10 @@ def run_episode(
     episodes = []
     for i in range(n):
         planners[i].close()
+        tr = sim.trackers[i]
+        if tr is not None:
+            for k, v in tr.statuses.items():
+                statuses[i][k] = statuses[i].get(k, 0) + v
         episodes.append(
             Episode(
                 scenario=scenario.name,
@@ -496,6 +612,7 @@ def run_episode(
                 error=errors[i],
                 goal=sim.goals[i].copy(),
                 scene=scene if record_scene else None,
+                route=first_routes[i],
             )
         )
     return episodes

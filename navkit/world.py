@@ -5,6 +5,11 @@ Static obstacles are discs ``(M, 3)`` and oriented boxes ``(K, 5)`` (see
 ``walls`` on, its border is a solid wall that the laser sees and the robot can hit.
 Moving agents live in :class:`navkit.agents.AgentGroup` objects; the world concatenates
 their discs for sensing and collision checks.
+
+A scene with a map (:mod:`navkit.maps`) also has an occupancy grid, :attr:`World.grid`: its
+solid cells collide, stop the laser and, as boxes (:attr:`navkit.maps.OccupancyMap.rects`),
+are what reactive agents and planners see of it. Scenes without a map take exactly the code
+paths they always did.
 """
 
 from __future__ import annotations
@@ -14,6 +19,10 @@ import numpy as np
 from navkit import _kernels as _k
 from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_groups
 from navkit.geometry import FloatArray
+from navkit.maps import OccupancyMap
+
+GRID_CLEARANCE_CAP = 2.0
+"""Clearances [m] to a map's cells are exact up to this distance (a lower bound beyond)."""
 
 
 class World:
@@ -30,6 +39,7 @@ class World:
         rects: FloatArray,
         walls: bool = True,
         groups: list[AgentGroup] | None = None,
+        grid: OccupancyMap | None = None,
     ) -> None:
         self.width = float(width)
         self.height = float(height)
@@ -40,6 +50,9 @@ class World:
         self.groups = groups or []
         # Bounding radius [m] of each box, for range culling of sensed obstacles.
         self.rect_radius = 0.5 * np.hypot(self.rects[:, 2], self.rects[:, 3])
+        self.grid = grid
+        # What reactive agents see as static boxes: the scene's and, with a map, its cells.
+        self.agent_rects = self.rects if grid is None else np.concatenate((self.rects, grid.rects))
 
     @classmethod
     def from_scenario(cls, scenario: object, rng: np.random.Generator) -> World:
@@ -59,6 +72,7 @@ class World:
             np.array(scenario.rects, dtype=float).reshape(-1, 5),
             scenario.walls,
             groups,
+            scenario.occupancy_map(),
         )
 
     # -- agents --------------------------------------------------------------------------
@@ -90,7 +104,7 @@ class World:
             others_r = [robots.radii] + [s[2] for j, s in enumerate(snapshot) if j != gi]
             ctx = AgentContext(
                 self.circles,
-                self.rects,
+                self.agent_rects,
                 self.bounds,
                 ExternalAgents(
                     np.concatenate(others_p), np.concatenate(others_v), np.concatenate(others_r)
@@ -102,9 +116,20 @@ class World:
     def static_clearance(self, box: FloatArray) -> float:
         """Distance [m] from an oriented box (5,) to the nearest static obstacle or wall
         (0 when overlapping)."""
-        return float(
+        c = float(
             _k.box_clearance(box, self.circles, self.rects, self.width, self.height, self.walls)
         )
+        if self.grid is not None and c > 0.0:
+            g = self.grid
+            c = min(
+                c,
+                float(
+                    _k.grid_box_clearance(
+                        box, g.solid, g.distance, g.resolution, GRID_CLEARANCE_CAP
+                    )
+                ),
+            )
+        return c
 
     def disc_clearance(
         self, box: FloatArray, positions: FloatArray, radii: FloatArray
