@@ -26,58 +26,19 @@ from sensor_msgs.msg import LaserScan
 
 from navkit.config import ConfigError, NavkitError
 from navkit.ros import convert
-from navkit.ros.core import NavCore, NodeConfig, StepOutput
+from navkit.ros.core import (
+    FRAMES,
+    TOPICS,
+    NavCore,
+    NodeConfig,
+    ParameterError,
+    StepOutput,
+    coerce_parameter,
+    param_name,
+    parameter_defaults,
+)
 
 NODE_NAME = "navkit"
-
-TOPICS: dict[str, str] = {
-    "scan_topic": "scan",
-    "odom_topic": "odom",
-    "goal_topic": "goal_pose",
-    "route_topic": "route",
-    "cmd_topic": "",
-    "path_topic": "local_plan",
-}
-"""Topic parameters and their defaults (``cmd_topic`` '' = ``cmd_vel`` for ``twist``,
-``cmd_ackermann`` for ``steering``)."""
-
-FRAMES: dict[str, str] = {"odom_frame": "odom", "base_frame": "base_link"}
-"""Frame parameters: the odometry frame (goals, routes and paths are in it) and the robot's."""
-
-
-class ParameterError(NavkitError):
-    """A ROS parameter of the wrong type or value (one line)."""
-
-
-def param_name(field_name: str) -> str:
-    """ROS parameter of a :class:`NodeConfig` field: ``robot_max_speed`` -> ``robot.max_speed``."""
-    return "robot." + field_name[6:] if field_name.startswith("robot_") else field_name
-
-
-def parameter_defaults() -> dict[str, Any]:
-    """Every parameter of the node and its default value (its type is the default's)."""
-    d = NodeConfig()
-    out: dict[str, Any] = {param_name(f.name): getattr(d, f.name) for f in fields(NodeConfig)}
-    out.update(TOPICS)
-    out.update(FRAMES)
-    return out
-
-
-_TYPE_NAMES = {str: "a string", float: "a number (double)", int: "an integer"}
-
-
-def coerce_parameter(name: str, value: Any, default: Any) -> Any:
-    """``value`` as the type of ``default``, or :class:`ParameterError` naming the parameter:
-    a double accepts an integer (``-p control_rate:=10``); nothing else is converted."""
-    tp = type(default)
-    if tp is float and isinstance(value, int | float) and not isinstance(value, bool):
-        return float(value)
-    if tp is int and isinstance(value, int) and not isinstance(value, bool):
-        return value
-    if tp is str and isinstance(value, str):
-        return value
-    got = "not set" if value is None else f"{type(value).__name__} {value!r}"
-    raise ParameterError(f"ROS parameter {name!r}: expected {_TYPE_NAMES[tp]}, got {got}")
 
 
 class NavkitNode(Node):

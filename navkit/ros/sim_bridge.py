@@ -10,7 +10,6 @@ drive any other ROS 2 local planner on navkit's scenes.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 from typing import Any
@@ -86,7 +85,7 @@ class LockstepResult:
     time: float
     """Episode time [s] (steps times the control period)."""
     length: float
-    """Path length [m] of base_link."""
+    """Driven arc length [m] of base_link, ``sum |v| dt`` (navkit's LEN metric)."""
     steps: int
     latencies: list[float]
     """Wall time [s] from each scan's publication to its command's arrival."""
@@ -119,10 +118,9 @@ def drive_lockstep(
             executor.spin_once(timeout_sec=0.05)
         lat.append(robot.receive_times[n] - t_pub)
         v, delta = robot.commands[n]
-        s0 = sim.robots[0].state
         rep = sim.step([(v, delta)])
         s1 = sim.robots[0].state
-        length += math.hypot(s1.x - s0.x, s1.y - s0.y)
+        length += abs(s1.v) * dt  # navkit's LEN: driven arc length
         steps += 1
         if rep.collision[0] is not None:
             outcome = "collision_" + rep.collision[0]

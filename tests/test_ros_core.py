@@ -1,0 +1,202 @@
+"""The ROS node's core without ROS: observations built from scan and odometry data, and
+episodes driven through it equal to ``navkit run`` (runs everywhere; the ROS transport is
+tested in test_ros_node.py)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from navkit.config import ConfigError
+from navkit.metrics import episode_metrics
+from navkit.registry import make_planner
+from navkit.ros.core import (
+    NavCore,
+    NodeConfig,
+    ParameterError,
+    Scan,
+    coerce_parameter,
+    parameter_defaults,
+)
+from navkit.scenarios import resolve_scenario
+from navkit.sim import Simulation, run_episode
+
+
+def _scan_of(sim: Simulation, f32: bool = True) -> Scan:
+    """The simulator's scan as a LaserScan carries it (float32 ranges and angles)."""
+    a = sim.laser.angles
+    r = sim.scan(0)
+    if f32:
+        r = r.astype(np.float32).astype(float)
+    return Scan(
+        r,
+        float(np.float32(a[0])),
+        float(np.float32((a[-1] - a[0]) / (len(a) - 1))),
+        0.0,
+        float(np.float32(sim.sensor.max_range)),
+        sim.time,
+    )
+
+
+def _feed(core: NavCore, sim: Simulation) -> None:
+    s = sim.robots[0].state
+    wb = sim.robot_config.wheelbase
+    core.set_odom(s.x, s.y, s.theta, s.v, s.v * math.tan(s.delta) / wb, sim.time)
+    core.set_scan(_scan_of(sim))
+
+
+def drive(scenario, config: NodeConfig) -> tuple[str, float, float, Simulation]:
+    """Robot 0's episode with commands from the core: (outcome, time [s], length [m], sim)."""
+    sim = Simulation(scenario, seed=scenario.seed)
+    core = NavCore(config)
+    core.set_goal(np.array(scenario.robots[0].goal))
+    dt = scenario.robot.dt
+    outcome, length, steps = "timeout", 0.0, 0
+    for _ in range(round(scenario.time_limit / dt)):
+        _feed(core, sim)
+        out = core.step(sim.time)
+        assert out is not None and out.status != "error", out
+        rep = sim.step([(out.v, out.delta)])
+        s1 = sim.robots[0].state
+        length += abs(s1.v) * dt  # navkit's LEN: driven arc length
+        steps += 1
+        if rep.collision[0]:
+            outcome = "collision_" + rep.collision[0]
+            break
+        if rep.reached[0]:
+            outcome = "success"
+            break
+    return outcome, steps * dt, length, sim
+
+
+def test_costmap_from_a_scan_message_equals_the_simulators():
+    sc = resolve_scenario("static16", 3)
+    sim = Simulation(sc, seed=sc.seed)
+    core = NavCore(NodeConfig())
+    for _ in range(3):
+        _feed(core, sim)
+        want = sim.observe(0, costmap=True).costmap
+        assert want is not None and (want == 255).sum() > 20  # the scene has returns
+        np.testing.assert_array_equal(core.costmap(), want)
+        sim.step([(0.5, 0.3)])
+
+
+def test_straight_through_the_core_equals_navkit_run():
+    # Same inputs (the straight planner and pure pursuit read only pose, speed and goal): the
+    # same episode to rounding, step for step.
+    for family, seed in (("static4", 0), ("empty", 0)):
+        sc = resolve_scenario(family, seed)
+        ep = run_episode(sc, make_planner("straight"), seed=seed)[0]
+        m = episode_metrics(ep)
+        outcome, t, length, sim = drive(sc, NodeConfig(planner="straight", trigger="scan"))
+        assert outcome == m["outcome"] == "success"
+        assert t == pytest.approx(m["time"], abs=1e-9)
+        assert length == pytest.approx(m["length"], abs=1e-6)
+        np.testing.assert_allclose(sim.robots[0].state.pose, ep.states[-1, :3], atol=1e-9)
+
+
+def test_pathrl_through_the_core_matches_navkit_run():
+    # PathRL's costmap is the simulator's bit for bit; what differs is the obstacle set of its
+    # safety interruption (laser returns instead of the true shapes, none behind the robot).
+    # On static16 seed 1 the episode is the same to 1 mm.
+    sc = resolve_scenario("static16", 1)
+    m = episode_metrics(run_episode(sc, make_planner("pathrl"), seed=1)[0])
+    outcome, t, length, _ = drive(sc, NodeConfig(planner="pathrl", trigger="scan"))
+    assert outcome == m["outcome"] == "success"
+    assert t == pytest.approx(m["time"], abs=1e-9)
+    assert length == pytest.approx(m["length"], abs=1e-3)
+
+
+def test_laser_offset_moves_the_returns():
+    # one return 1.0 m straight ahead of a laser mounted 0.1 m ahead of and 0.05 m left of the
+    # footprint centre lands in the cell of (1.1, 0.05)
+    cfg = NodeConfig(laser_x=0.1, laser_y=0.05)
+    core = NavCore(cfg)
+    n = 181
+    r = np.full(n, np.inf)
+    r[90] = 1.0
+    core.set_scan(Scan(r, -math.pi / 2, math.pi / (n - 1), 0.05, 10.0, 0.0))
+    img = core.costmap()
+    rows, cols = np.nonzero(img == 255)
+    assert list(zip(rows, cols, strict=True)) == [core.renderer.cell_of(1.1, 0.05)]
+    # and the obstacle point is at the same place in the odometry frame
+    core.set_odom(1.0, 2.0, math.pi / 2, 0.0, 0.0, 0.0)
+    off = core.robot.center_offset
+    np.testing.assert_allclose(core.obstacle_points(), [[1.0 - 0.05, 2.0 + off + 1.1, 0.0]])
+
+
+def test_bad_returns_count_as_no_return():
+    core = NavCore(NodeConfig(max_range=4.0))
+    r = np.array([np.nan, np.inf, -np.inf, 0.01, 2.0, 5.0, 4.0, 1.0])
+    core.set_scan(Scan(r, -0.7, 0.2, 0.05, 4.5, 0.0))
+    core.set_odom(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    obs = core.observe(0.0, True, None)
+    np.testing.assert_array_equal(obs.laser, [4, 4, 4, 4, 2.0, 4, 4, 1.0])
+    assert len(obs.circles) == 2  # the 2.0 m and 1.0 m returns
+    assert np.isfinite(obs.laser).all()
+
+
+def test_steering_is_estimated_from_the_yaw_rate_and_held_at_standstill():
+    core = NavCore(NodeConfig())
+    wb = core.robot.wheelbase
+    core.set_odom(0, 0, 0, 0.4, 0.4 * math.tan(0.3) / wb, 0.0)
+    assert core.state.delta == pytest.approx(0.3, abs=1e-12)
+    core.set_odom(0, 0, 0, 0.0, 0.0, 0.1)
+    assert core.state.delta == pytest.approx(0.3, abs=1e-12)
+    core.set_odom(0, 0, 0, 0.2, 10.0, 0.2)  # beyond the steering limit: clipped
+    assert core.state.delta == core.robot.max_steer
+
+
+def test_reached_goal_stops_once_then_waits_for_the_next():
+    core = NavCore(NodeConfig(planner="straight"))
+    core.set_odom(1.0, 1.0, 0.0, 0.3, 0.0, 0.0)
+    core.set_scan(Scan(np.full(180, 9.0), -math.pi / 2, math.pi / 179, 0.0, 4.0, 0.0))
+    assert core.step(0.0) is None  # no goal yet
+    core.set_goal(np.array([1.1, 1.0, 0.0]))
+    out = core.step(0.0)
+    assert out is not None and (out.status, out.v) == ("reached", 0.0)
+    assert core.step(0.1) is None
+    core.set_goal(np.array([3.0, 1.0, 0.0]))
+    out = core.step(0.2)
+    assert out is not None and out.status == "drive" and out.v > 0 and out.path is not None
+
+
+def test_stale_data_brakes_with_a_timer():
+    core = NavCore(NodeConfig(planner="straight", scan_timeout=0.3))
+    core.set_odom(1.0, 1.0, 0.0, 0.3, 0.0, 0.0)
+    core.set_scan(Scan(np.full(180, 9.0), -math.pi / 2, math.pi / 179, 0.0, 4.0, 0.0))
+    core.set_goal(np.array([4.0, 1.0, 0.0]))
+    out = core.step(0.1)
+    assert out is not None and out.status == "drive"
+    out = core.step(0.5)
+    assert out is not None and (out.status, out.v) == ("brake", 0.0)
+
+
+def test_route_poses_are_the_goal_sequence():
+    core = NavCore(NodeConfig(planner="straight", route_lookahead=0.5))
+    scan = Scan(np.full(180, 9.0), -math.pi / 2, math.pi / 179, 0.0, 4.0, 0.0)
+    core.set_scan(scan)
+    core.set_odom(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    core.set_goal(np.array([2.0, 2.0, 0.0]), [np.array([0.3, 0.0, 0]), np.array([2.0, 0.0, 0])])
+    core.step(0.0)
+    np.testing.assert_array_equal(core.goal_array, [2.0, 0.0, 0])  # (0.3, 0) is passed
+    core.set_odom(1.8, 0.0, 0.0, 0.3, 0.0, 0.1)
+    core.step(0.1)
+    np.testing.assert_array_equal(core.goal_array, [2.0, 2.0, 0.0])  # the goal itself
+
+
+def test_parameters_of_the_wrong_type_are_refused_in_one_line():
+    d = parameter_defaults()
+    assert coerce_parameter("control_rate", 20, d["control_rate"]) == 20.0
+    for name, bad in (("control_rate", "fast"), ("costmap_size", 8.5), ("planner", 3)):
+        with pytest.raises(ParameterError) as e:
+            coerce_parameter(name, bad, d[name])
+        assert "\n" not in str(e.value) and name in str(e.value)
+    with pytest.raises(ConfigError, match="control_rate"):
+        NodeConfig(control_rate=-1.0)
+    with pytest.raises(ConfigError, match="command_type"):
+        NodeConfig(command_type="ackermann")  # type: ignore[arg-type]
+    with pytest.raises(ConfigError, match="wheelbase"):
+        NodeConfig(robot_wheelbase=0.0)

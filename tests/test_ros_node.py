@@ -1,0 +1,188 @@
+"""The ROS 2 node in-process over shared memory: navkit's simulator published as a robot
+(scan, odometry, goal), the node driving it, the outcome equal to ``navkit run``.
+
+Needs the ``navkit[ros]`` extra; skipped without it. Every run uses Fast DDS's shared-memory
+transport only (no UDP socket) and its own ROS domain.
+
+Tolerance. The node sees what the simulator's planner sees except (a) ranges rounded to
+float32 by LaserScan, (b) pose and steering recovered from Odometry (quaternion, yaw rate) to
+~1e-15, and (c) obstacles for PathRL's safety interruption taken from the laser returns
+instead of the true shapes. The straight planner reads none of (a) and (c): its episode must
+equal ``navkit run`` to rounding (same outcome, same number of steps, LEN to 1e-6 m). PathRL
+on static16 seed 1 is the same episode too (its costmap is bit-identical after the float32
+rounding, and (c) does not trigger a different re-plan there); the test allows one control
+period (0.1 s) and 1 % of LEN for (b), and asserts the same outcome.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+
+import pytest
+
+with warnings.catch_warnings():
+    warnings.simplefilter("ignore", DeprecationWarning)  # lark-parser, under -W error
+    rclpy = pytest.importorskip("rclpy", reason="the ROS 2 extra is not installed (navkit[ros])")
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+from navkit.metrics import episode_metrics
+from navkit.registry import make_planner
+from navkit.ros import configure_middleware
+from navkit.ros.core import ParameterError
+from navkit.scenarios import resolve_scenario
+from navkit.sim import run_episode
+
+pytestmark = [
+    pytest.mark.xdist_group("ros"),
+    # rclpy's type-support loader imports lark-parser, which imports deprecated stdlib modules
+    pytest.mark.filterwarnings("ignore:module 'sre_:DeprecationWarning"),
+]
+
+DOMAIN = int(os.environ.get("NAVKIT_TEST_ROS_DOMAIN", "77"))
+
+
+@pytest.fixture(scope="module")
+def context():
+    configure_middleware("shm", DOMAIN)
+    ctx = Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+def _episode(context, planner: str, family: str, seed: int, command_type: str):
+    from navkit.ros.node import NavkitNode
+    from navkit.ros.sim_bridge import SimRobotNode, drive_lockstep
+
+    sc = resolve_scenario(family, seed)
+    params = {"planner": planner, "trigger": "scan", "command_type": command_type, "seed": seed}
+    nav = NavkitNode(params, context=context)
+    robot = SimRobotNode(sc, seed, command_type, context=context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(nav)
+    ex.add_node(robot)
+    try:
+        result = drive_lockstep(ex, robot)
+    finally:
+        ex.shutdown()
+        nav.core.close()
+        nav.destroy_node()
+        robot.destroy_node()
+    m = episode_metrics(run_episode(sc, make_planner(planner), seed=seed)[0])
+    return result, m
+
+
+def test_straight_over_ros_equals_navkit_run(context):
+    r, m = _episode(context, "straight", "static4", 0, "twist")
+    assert r.outcome == m["outcome"] == "success"
+    assert r.time == pytest.approx(m["time"], abs=1e-9)
+    assert r.length == pytest.approx(m["length"], abs=1e-6)
+
+
+def test_pathrl_over_ros_matches_navkit_run(context):
+    r, m = _episode(context, "pathrl", "static16", 1, "steering")
+    assert r.outcome == m["outcome"] == "success"
+    assert r.time == pytest.approx(m["time"], abs=0.1 + 1e-9)
+    assert r.length == pytest.approx(m["length"], rel=0.01)
+
+
+def test_route_path_is_followed_to_its_end(context):
+    import numpy as np
+
+    from navkit.ros import convert
+    from navkit.ros.node import NavkitNode
+    from navkit.ros.sim_bridge import SimRobotNode
+
+    sc = resolve_scenario("empty", 0)
+    nav = NavkitNode({"planner": "straight", "trigger": "scan"}, context=context)
+    robot = SimRobotNode(sc, 0, "twist", context=context)
+    pub = robot.create_publisher(convert.Path, "route", 10)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(nav)
+    ex.add_node(robot)
+    try:
+        start = robot.sim.robots[0].state.pose
+        goal = robot.sim.goals[0]
+        mid = 0.5 * (start + goal) + np.array([0.8, -0.8, 0.0])  # a detour
+        pub.publish(convert.path_msg(np.array([mid, goal]), 0.0))
+        deadline = time.monotonic() + 5.0
+        while nav.core.goal is None and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+        np.testing.assert_allclose(nav.core.goal, goal)
+        closest = np.inf
+        for _ in range(400):
+            n = len(robot.commands)
+            robot.publish_sensors()
+            while len(robot.commands) == n and time.monotonic() < deadline + 30:
+                ex.spin_once(timeout_sec=0.05)
+            rep = robot.sim.step([robot.commands[n]])
+            s = robot.sim.robots[0].state
+            closest = min(closest, float(np.hypot(s.x - mid[0], s.y - mid[1])))
+            if rep.reached[0] or rep.collision[0]:
+                break
+        assert rep.reached[0]
+        assert closest <= nav.config.route_lookahead  # it went by the waypoint
+    finally:
+        ex.shutdown()
+        nav.core.close()
+        nav.destroy_node()
+        robot.destroy_node()
+
+
+def test_timer_brakes_on_stale_data(context):
+    from navkit.ros.node import NavkitNode
+    from navkit.ros.sim_bridge import SimRobotNode
+
+    sc = resolve_scenario("empty", 0)
+    nav = NavkitNode({"planner": "straight", "scan_timeout": 0.3}, context=context)
+    robot = SimRobotNode(sc, 0, "twist", context=context)
+    ex = SingleThreadedExecutor(context=context)
+    ex.add_node(nav)
+    ex.add_node(robot)
+    try:
+        robot.publish_goal()
+        deadline = time.monotonic() + 0.2
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.01)
+        # sensors stamped with the node's clock, then silence
+        now = nav.get_clock().now().nanoseconds * 1e-9
+        robot.sim.time = now
+        robot.publish_sensors()
+        deadline = time.monotonic() + 1.5
+        while time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.02)
+    finally:
+        ex.shutdown()
+        nav.core.close()
+        nav.destroy_node()
+        robot.destroy_node()
+    v = [c[0] for c in robot.commands]
+    assert v and v[0] > 0  # fresh data: it drives
+    assert v[-1] == 0.0  # then stale: it brakes
+    assert len(v) >= 5  # a command every period (10 Hz over 1.5 s; loose for a busy machine)
+
+
+def test_parameters_of_the_wrong_type_are_refused(context):
+    from navkit.ros.node import NavkitNode
+
+    for params, needle in (
+        ({"control_rate": "fast"}, "control_rate"),
+        ({"command_type": "ackermann"}, "command_type"),
+        ({"scan_topic": 5}, "scan_topic"),
+        ({"no_such": 1.0}, "no_such"),
+    ):
+        with pytest.raises(ParameterError, match=needle) as e:
+            NavkitNode(params, context=context)
+        assert "\n" not in str(e.value)
+
+
+def test_cli_refuses_a_wrong_typed_ros_parameter(context, capsys):
+    from navkit.cli import main
+
+    rc = main(["ros", "--planner", "straight", "--ros-args", "-p", "control_rate:=fast"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2
+    assert len(err) == 1 and "control_rate" in err[0], err
