@@ -179,12 +179,16 @@ def _layout_line(layout: dict[str, Any]) -> str:
 
 def _periodic_table(evals: list[dict[str, Any]]) -> list[str]:
     """Periodic held-out evaluations during training, one row per evaluation and the
-    success / collision / time-out of each family in columns."""
+    success / collision (/ time-out, where recorded) of each family in columns."""
     fams = list(dict.fromkeys(f for e in evals for f in e.get("results", {})))
     if not fams:
         return []
-    head = "| env steps | stage | " + " | ".join(f"{f} success / collision" for f in fams) + " |"
-    lines = [head, "|---|---|" + "|".join("---" for _ in fams) + "|"]
+    stages = any(e.get("stage", "-") != "-" for e in evals)
+    timeouts = any("timeout" in r for e in evals for r in e.get("results", {}).values())
+    what = "success / collision" + (" / time-out" if timeouts else "")
+    head = "| env steps | " + ("stage | " if stages else "")
+    head += " | ".join(f"{f} {what}" for f in fams) + " |"
+    lines = [head, "|---|" + ("---|" if stages else "") + "|".join("---" for _ in fams) + "|"]
     for e in evals:
         cells = []
         for f in fams:
@@ -192,9 +196,10 @@ def _periodic_table(evals: list[dict[str, Any]]) -> list[str]:
             if r is None:
                 cells.append("-")
                 continue
-            cells.append(f"{_fmt(r.get('success'), 2)} / {_fmt(r.get('collision'), 2)}")
-        lines.append(f"| {int(e['env_steps']):,} | {e.get('stage', '-')} | " + " | ".join(cells))
-        lines[-1] += " |"
+            vals = [r.get("success"), r.get("collision")] + ([r.get("timeout")] if timeouts else [])
+            cells.append(" / ".join(_fmt(v, 2) for v in vals))
+        row = f"| {int(e['env_steps']):,} | " + (f"{e.get('stage', '-')} | " if stages else "")
+        lines.append(row + " | ".join(cells) + " |")
     return lines
 
 

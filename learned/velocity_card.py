@@ -140,6 +140,7 @@ def card_record(
             "command": command,
             "promotions": promos,
             "periodic_evaluations": periodic,
+            "periodic_note": PERIODIC_NOTE,
             "config_yaml": cfg_text,
         },
         "evaluations": [
@@ -156,6 +157,13 @@ def card_record(
         else f" (the paper's at 0.6 m/s, this model's at {v_max:g} m/s)",
     }
 
+
+PERIODIC_NOTE = (
+    "seeds 0 .. eval_episodes-1 of each family, i.e. the first of the test seeds; these "
+    "evaluations were watched during training but chose no checkpoint; "
+)
+"""How the velocity runs' periodic evaluations were made (:func:`navkit.learned.velocity_train.
+evaluate_model` with ``seed0 = 0``)."""
 
 EVAL_DESCRIPTION = (
     "`navkit.sim.run_episode` with the planner (deterministic actions), scenario seeds "
