@@ -3,6 +3,8 @@ backend on crowds large enough for the grids to matter."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -99,16 +101,32 @@ def _big_world(seed: int, n: int) -> tuple[AgentContext, list]:
     return ctx, sample_agent_specs(rng, n, bounds, circles, rects)
 
 
-def test_kernel_equals_the_reference_backend_on_a_large_crowd() -> None:
+@pytest.mark.parametrize("offset", [0.0, 1e7])
+def test_kernel_equals_the_reference_backend_on_a_large_crowd(offset: float) -> None:
     """80 agents, two robots, 40 obstacles: the grids cover many cells, and the compiled
-    kernel still moves every agent bit for bit as the all-pairs Python reference does."""
+    kernel still moves every agent bit for bit as the all-pairs Python reference does, also
+    with the whole scene 10,000 km from the origin (where rounding is coarse)."""
     ctx, specs = _big_world(3, 80)
+    shift = np.array([offset, -offset])
+    ctx = AgentContext(
+        circles=ctx.circles + np.array([offset, -offset, 0.0]),
+        rects=ctx.rects + np.array([offset, -offset, 0.0, 0.0, 0.0]),
+        bounds=(offset, -offset, 24.0 + offset, 24.0 - offset),
+    )
+    specs = [
+        replace(
+            s,
+            start=tuple((np.array(s.start) + shift).tolist()),
+            waypoints=tuple(tuple((np.array(w) + shift).tolist()) for w in s.waypoints),
+        )
+        for s in specs
+    ]
     groups = [
         OrcaAgents(specs, np.random.default_rng(3), params={"backend": b, "max_neighbors": 6})
         for b in ("python", "numba")
     ]
     for k in range(120):
-        rp = np.array([[2.0 + 0.15 * k, 12.0], [20.0, 3.0 + 0.1 * k]])
+        rp = np.array([[2.0 + 0.15 * k, 12.0], [20.0, 3.0 + 0.1 * k]]) + shift
         c = AgentContext(
             circles=ctx.circles,
             rects=ctx.rects,

@@ -392,13 +392,13 @@ def nearest_neighbors(
         sx[q] = pos[items[q], 0]
         sy[q] = pos[items[q], 1]
     r_sq = radius * radius
-    # The query square is widened by a hair so that rounding never drops a cell.
-    reach = radius * (1.0 + 1e-9) + 1e-9 * (1.0 + abs(x0) + abs(y0))
     cand_d = np.empty(n)
     cand_j = np.empty(n, dtype=np.int64)
     dist = np.empty(k_max)
     for i in range(n):
         px, py = pos[i, 0], pos[i, 1]
+        # The query square is widened by a hair so that rounding never drops a cell.
+        reach = radius * (1.0 + 1e-9) + 1e-9 * (1.0 + abs(px) + abs(py))
         gx0 = cell_index(px - reach, x0, inv, nx)
         gx1 = cell_index(px + reach, x0, inv, nx)
         gy0 = cell_index(py - reach, y0, inv, ny)
@@ -1126,7 +1126,7 @@ def _nb_orca(
         r = rad[i]
         rng = tau_o * vmax[i] + r
         rng_sq = rng * rng
-        reach = rng * (1.0 + 1e-9) + 1e-9
+        reach = rng * (1.0 + 1e-9) + 1e-9 * (1.0 + abs(px) + abs(py))  # see nearest_neighbors
         # Polygon edges: visible and within range, nearest first (ties: lower index).
         k = 0
         if n_edges:
