@@ -449,6 +449,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--notes", default=None, help="Markdown file: the card's summary")
     a = p.parse_args(argv)
     if a.render:
+        from navkit.learned.pathrl_planner import CHECKPOINT_DIR
+
+        if a.render != "all" and not card_record_path(CHECKPOINT_DIR / f"{a.render}.zip").is_file():
+            names = sorted(q.name[: -len(".card.json")] for q in CHECKPOINT_DIR.glob("*.card.json"))
+            p.error(f"--render: no card record for {a.render!r}; known: {names} or 'all'")
         done = render_all() if a.render == "all" else [render_pathrl(a.render)]
         for path in done:
             print(f"rendered {path.parent.name}/{path.name}")

@@ -7,6 +7,8 @@
 * ``models/<name>.md``: the model card of every shipped checkpoint
   (``learned/checkpoints/pathrl_*.md`` and ``learned/checkpoints/*/MODEL_CARD.md``), added to
   the navigation under *Models*.
+* the scenario families table of ``scenarios.md`` (the ``<!-- families ... -->`` marker), from
+  :data:`navkit.scenarios.FAMILIES`, what ``navkit list`` prints.
 * ``cli.md``: ``navkit --help`` and every subcommand's ``--help``, from
   :func:`navkit.cli.build_parser`.
 * ``results/``: the generated report ``reports/README.md`` with the figures it shows.
@@ -190,6 +192,23 @@ def cli_page() -> str:
     for name, sub in subs.choices.items():
         out += [f"## `navkit {name}`", "", "```text", _help(sub).rstrip(), "```", ""]
     return "\n".join(out)
+
+
+FAMILIES_MARKER = re.compile(r"<!-- families:[^>]*-->")
+
+
+def families_table() -> str:
+    from navkit.scenarios import FAMILIES
+
+    rows = [f"| `{name}` | {_cell(desc)} |" for name, desc in FAMILIES.items()]
+    return "\n".join(["| family | scene |", "|---|---|", *rows])
+
+
+def on_page_markdown(markdown: str, page: Any, config: Any, files: Any) -> str:
+    """Fill the generated tables into hand-written pages."""
+    if FAMILIES_MARKER.search(markdown):
+        markdown = FAMILIES_MARKER.sub(lambda _: families_table(), markdown)
+    return markdown
 
 
 _IMG = re.compile(r"!\[[^\]]*\]\(([^)\s]+)\)")

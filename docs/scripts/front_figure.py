@@ -40,9 +40,14 @@ def main(argv: list[str] | None = None) -> int:
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle, Polygon, Rectangle
 
+    from navkit.config import NavkitError
     from navkit.geometry import rect_corners
 
-    sc = make_scenario(a.scenario, a.seed)
+    try:
+        sc = make_scenario(a.scenario, a.seed)
+    except NavkitError as e:
+        print(f"front_figure: --scenario: {e}", file=sys.stderr)
+        return 2
     fig, (ax, ax2) = plt.subplots(
         1, 2, figsize=(9, 4.2), dpi=100, gridspec_kw={"width_ratios": [1, 1.7]}
     )
