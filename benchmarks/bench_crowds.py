@@ -13,7 +13,8 @@ itself: wall time also counts the time the process waited for a core):
    model. Targets: ORCA <= 1 ms per step, SFM <= 0.3 ms.
 2. ``orca vs RVO2``: for each ``--agents`` count, a scene both libraries can represent
    exactly: the arena grows with the crowd (10 m x 10 m per 20 agents), with 8 rotated
-   boxes per 20 agents, and pedestrians walking back and forth between two free points (``loop``).
+   boxes per 20 agents, and pedestrians walking back and forth between two free points
+   (``loop``).
    navkit's ``OrcaAgents.step`` (preferred velocities, ORCA, integration, waypoints) and
    RVO2's ``doStep`` (k-d trees, ORCA, integration; the preferred velocities are set
    outside the timed call) run interleaved, step by step, on the same scene with the same
