@@ -8,7 +8,7 @@
   (``learned/checkpoints/pathrl_*.md`` and ``learned/checkpoints/*/MODEL_CARD.md``), added to
   the navigation under *Models*.
 * the scenario families table of ``scenarios.md`` (the ``<!-- families ... -->`` marker), from
-  :data:`navkit.scenarios.FAMILIES`, what ``navkit list`` prints.
+  :data:`navkit.scenarios.FAMILIES` and ``MAP_FAMILIES``, what ``navkit list`` prints.
 * ``cli.md``: ``navkit --help`` and every subcommand's ``--help``, from
   :func:`navkit.cli.build_parser`.
 * ``results/``: the generated report ``reports/README.md`` with the figures it shows.
@@ -198,9 +198,12 @@ FAMILIES_MARKER = re.compile(r"<!-- families:[^>]*-->")
 
 
 def families_table() -> str:
-    from navkit.scenarios import FAMILIES
+    """Every scenario family with its description, as ``navkit list`` prints them (the
+    generated families, then the shipped building maps' route families)."""
+    import navkit.scenarios as scenarios
 
-    rows = [f"| `{name}` | {_cell(desc)} |" for name, desc in FAMILIES.items()]
+    fams = {**scenarios.FAMILIES, **getattr(scenarios, "MAP_FAMILIES", {})}
+    rows = [f"| `{name}` | {_cell(desc)} |" for name, desc in fams.items()]
     return "\n".join(["| family | scene |", "|---|---|", *rows])
 
 
