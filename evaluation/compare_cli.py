@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from navkit.evaluation.harness import (
+    CoreRunner,
     EpisodeRunner,
     Executor,
     HarnessSummary,
@@ -425,8 +426,33 @@ def _report_readonly(
         return report(store, plan, args, work, write=os.access(plan.out, os.W_OK | os.X_OK))
 
 
+@dataclass(frozen=True)
+class RoutedRunner(CoreRunner):
+    """:class:`CoreRunner` with every scene's global route set to ``route`` (``--route``,
+    :mod:`navkit.routes`). The setting is part of each episode's scene identity, so a store
+    never mixes routed and unrouted episodes of one scene."""
+
+    route: str = "auto"
+
+    def _scenario(self, key: RunKey) -> Any:
+        import dataclasses
+
+        return dataclasses.replace(super()._scenario(key), route=self.route)
+
+    def scene_hash(self, scenario: str) -> str:
+        import hashlib
+
+        from navkit.evaluation.manifest import scene_hash
+
+        base = scene_hash(scenario)
+        return hashlib.sha256(f"{base}\0route={self.route}".encode()).hexdigest()[:16]
+
+
 def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -> int:
     """Entry point of ``navkit compare``. ``runner`` replaces the simulator (tests)."""
+    route = getattr(args, "route", None)
+    if runner is None and route is not None:
+        runner = RoutedRunner(route=route)
     try:
         plan = prepare(args)
         executor = executor_from_args(args)
@@ -516,6 +542,13 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     )
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (0.95)")
     p.add_argument("--resamples", type=int, default=2000, help="bootstrap resamples (2000)")
+    p.add_argument(
+        "--route",
+        choices=("auto", "none"),
+        default=None,
+        help="global route of every scene: auto (planners get sub-goals on it) or none; "
+        "default: each scenario's own route setting",
+    )
     add_executor_arguments(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=run_compare)

@@ -64,7 +64,7 @@ positive_int = _int_at_least(1, "step counts, episode counts, periods")
 
 def _cmd_list(args: argparse.Namespace) -> int:
     from navkit.registry import config_fields, follower_entries, planner_class, planner_entries
-    from navkit.scenarios import FAMILIES
+    from navkit.scenarios import FAMILIES, MAP_FAMILIES
 
     print("planners (use as ID or ID:key=value,...):")
     for e in planner_entries():
@@ -79,7 +79,7 @@ def _cmd_list(args: argparse.Namespace) -> int:
     for e in follower_entries():
         print(f"  {e.id:<14} {e.summary()}")
     print("scenario families (or a path to a scenario YAML file):")
-    for name, desc in FAMILIES.items():
+    for name, desc in {**FAMILIES, **MAP_FAMILIES}.items():
         print(f"  {name:<14} {desc}")
     if not args.options:
         print("(navkit list --options shows each planner's options and defaults)")
@@ -115,6 +115,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         planner_id=args.planner,
         follower_id=None if follower is None else fspec,
         stop_on_collision=not args.continue_after_collision,
+        route=args.route,
     )
     cols = [
         "outcome",
@@ -131,6 +132,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         f"scenario {scenario.name}  planner {args.planner}"
         + (f"  follower {fspec}" if follower else "")
         + f"  seed {args.seed}"
+        + (f"  route {args.route}" if args.route else "")
     )
     print("robot " + " ".join(f"{c:>13}" for c in cols))
     for ep in episodes:
@@ -222,6 +224,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--continue-after-collision",
         action="store_true",
         help="count collisions and go on (as the long-route experiment)",
+    )
+    p.add_argument(
+        "--route",
+        choices=("auto", "none"),
+        default=None,
+        help="global route: auto (planners get sub-goals on it), none (the goal itself); "
+        "default: the scenario's route setting",
     )
     p.set_defaults(func=_cmd_run)
 

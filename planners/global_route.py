@@ -1,7 +1,8 @@
 """Shared pieces of the classical planners (:mod:`navkit.planners.teb`,
 :mod:`navkit.planners.ompl_planner`): the footprint as discs, a memory of the static
 obstacles seen so far, the footprint occupancy grid that backs OMPL's validity checker, and
-the global route on which TEB places its local goal.
+the global route on which TEB places its local goal (:class:`navkit.routes.Route`, the one
+route class of navkit, re-exported here).
 
 Footprint model. The robot's box (length x width, reference point at the rear axle, see
 :mod:`navkit.robot`) is covered by ``n`` equal discs whose centres lie on the body axis:
@@ -31,9 +32,10 @@ import numpy as np
 
 from navkit.config import ConfigError
 from navkit.geometry import EMPTY_CIRCLES, EMPTY_RECTS, FloatArray, point_rect_distance
-from navkit.paths import TrackedPath
-from navkit.planning import PathPlan
 from navkit.robot import RobotConfig
+from navkit.routes import Route
+
+__all__ = ["FootprintGrid", "ObstacleMemory", "Route", "footprint_discs", "rect_discs"]
 
 
 def footprint_discs(robot: RobotConfig, n: int = 3) -> tuple[FloatArray, float]:
@@ -256,52 +258,3 @@ class FootprintGrid:
             return True
 
         return is_valid
-
-
-class Route:
-    """A global route: a polyline from the start to the goal, on which a local planner places
-    its local goal a look-ahead distance beyond the robot's projection."""
-
-    def __init__(self, poses: FloatArray) -> None:
-        poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-        if len(poses) < 2:
-            raise ConfigError(f"route: needs at least 2 poses, got {len(poses)}")
-        self.poses = poses
-        self._track = TrackedPath(PathPlan(poses))
-
-    @classmethod
-    def straight(cls, start: FloatArray, goal: FloatArray) -> Route:
-        """The segment from ``start`` (x, y, ...) to ``goal`` (x, y, ...)."""
-        a = np.asarray(start[:2], dtype=float)
-        b = np.asarray(goal[:2], dtype=float)
-        d = b - a
-        heading = math.atan2(d[1], d[0]) if np.hypot(*d) > 1e-9 else 0.0
-        return cls(np.array([[a[0], a[1], heading], [b[0], b[1], heading]]))
-
-    @property
-    def length(self) -> float:
-        """Arc length [m]."""
-        return self._track.length
-
-    @property
-    def progress(self) -> float:
-        """The robot's arc-length progress [m] (never decreases)."""
-        return self._track.progress
-
-    def update(self, x: float, y: float, window: float = 1.5) -> float:
-        """Project the robot at ``(x, y)`` [m] on the route; returns the progress [m]."""
-        return self._track.update(x, y, window)
-
-    def local_goal(self, lookahead: float) -> tuple[FloatArray, bool]:
-        """The pose ``lookahead`` [m] beyond the progress (heading of the route there) and
-        whether it is the route's end."""
-        s = self._track.progress + lookahead
-        if s >= self._track.length - 1e-9:
-            end = self._track.point_at(self._track.length)
-            return end, True
-        return self._track.point_at(s), False
-
-    def distance_from(self, x: float, y: float) -> float:
-        """Distance [m] from ``(x, y)`` to the route's point at the current progress."""
-        p = self._track.point_at(self._track.progress)
-        return math.hypot(p[0] - x, p[1] - y)
