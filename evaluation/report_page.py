@@ -154,11 +154,29 @@ def _value(row: TableRow, col: str) -> float:
     return _iv(row, col).estimate
 
 
+def _compare(ref: float, rival: float, better: str, digits: int) -> str:
+    """ "yes" if ``ref`` is better than ``rival`` at the shown precision, "tie" if they are
+    equal there, else "no"."""
+    a, b = round(ref, digits), round(rival, digits)
+    if a == b:
+        return "tie"
+    return "yes" if (a > b) == (better == "high") else "no"
+
+
+def _verdict(marks: list[str]) -> str:
+    if not marks or all(m == "tie" for m in marks):
+        return "is undecided (ties)"
+    if "no" not in marks:
+        return "holds"
+    return "does not hold" if "yes" not in marks else "partly holds"
+
+
 def claims(
     tables: dict[str, ResultsTable], paper: dict[str, PaperCells] | None = None
 ) -> list[str]:
     """The paper's claims (:data:`CLAIMS`), each checked per scenario on our point estimates
-    beside the paper's own numbers: one line per claim that could be checked."""
+    (at the precision the tables show; equal values are a tie) beside the paper's own numbers:
+    one line per claim that could be checked."""
     paper = PAPER_BY_TABLE if paper is None else paper
     out = []
     for claim, tid, col, ref, others, better in CLAIMS:
@@ -172,37 +190,34 @@ def claims(
                 by_s.setdefault(r.scenario, {})[r.planner] = v
         cells = paper.get(tid, {})
         d = _digits(col)
-        frags, held, paper_held, n, paper_n = [], 0, 0, 0, 0
+        frags: list[str] = []
+        ours: list[str] = []
+        theirs: list[str] = []
         for s, vals in by_s.items():
             rivals = {k: v for k, v in vals.items() if k in others}
             if ref not in vals or not rivals:
                 continue
             best = _pick(rivals, better)
-            ok = vals[ref] >= vals[best] if better == "high" else vals[ref] <= vals[best]
-            n += 1
-            held += ok
+            mark = _compare(vals[ref], vals[best], better, d)
+            ours.append(mark)
             pv = {k: cells[(s, k)][col] for k in (ref, *others) if col in cells.get((s, k), {})}
             p_txt = ""
             if ref in pv and len(pv) > 1:
                 p_rivals = {k: v for k, v in pv.items() if k != ref}
-                pb = _pick(p_rivals, better)
-                p_ok = pv[ref] >= pv[pb] if better == "high" else pv[ref] <= pv[pb]
-                paper_held += p_ok
-                paper_n += 1
-                p_txt = f"; paper {'yes' if p_ok else 'no'}"
-            frags.append(
-                f"{s} {'yes' if ok else 'no'} ({ref} {vals[ref]:.{d}f}, "
-                f"{best} {vals[best]:.{d}f}{p_txt})"
-            )
-        if n:
-            verdict = "holds" if held == n else ("does not hold" if held == 0 else "partly holds")
+                p_mark = _compare(pv[ref], pv[_pick(p_rivals, better)], better, d)
+                theirs.append(p_mark)
+                p_txt = f"; paper {p_mark}"
+            frags.append(f"{s} {mark} ({ref} {vals[ref]:.{d}f}, {best} {vals[best]:.{d}f}{p_txt})")
+        if ours:
             in_paper = (
-                f"the paper's own numbers show it on {paper_held} of {paper_n}"
-                if paper_n
+                f"the paper's own numbers show it on {theirs.count('yes')} of {len(theirs)}"
+                if theirs
                 else "the paper reports none of these scenarios"
             )
+            ties = ours.count("tie")
             out.append(
-                f"**{claim}**: {verdict} here, on {held} of {n} scenarios ({in_paper}): "
+                f"**{claim}**: {_verdict(ours)} here, on {ours.count('yes')} of {len(ours)} "
+                f"scenarios{f' ({ties} tied)' if ties else ''} ({in_paper}): "
                 + "; ".join(frags)
                 + "."
             )
