@@ -345,7 +345,8 @@ def static_grid(
     lo: FloatArray, hi: FloatArray, cell: float
 ) -> tuple[FloatArray, np.ndarray, np.ndarray]:
     """A grid of the boxes ``[lo, hi]`` ``(K, 2)`` with cells of at least ``cell`` [m]:
-    ``(geom (5,), start, items)`` (see the module docstring). Empty for ``K = 0``."""
+    ``(geom (5,), start, items)`` (see the comment above :func:`grid_geometry`); empty for
+    ``K = 0``."""
     lo = np.ascontiguousarray(lo, dtype=float).reshape(-1, 2)
     hi = np.ascontiguousarray(hi, dtype=float).reshape(-1, 2)
     if len(lo) == 0:
@@ -450,7 +451,7 @@ class _Obstacles:
     circles: FloatArray  # (M, 3)
     circle_rows: list[tuple[float, float, float]]
     edge_grid: tuple[FloatArray, np.ndarray, np.ndarray]
-    """Grid buckets of the edges' bounding boxes (:func:`navkit.crowds.grid.static_grid`)."""
+    """Grid buckets of the edges' bounding boxes (:func:`static_grid`)."""
     circle_grid: tuple[FloatArray, np.ndarray, np.ndarray]
     """Grid buckets of the discs' bounding boxes."""
 
