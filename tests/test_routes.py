@@ -9,14 +9,21 @@ existing scene is simulated, sensed or planned shows up here.
 from __future__ import annotations
 
 import hashlib
+import itertools
+import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+import yaml
 
+from navkit.config import ConfigError
+from navkit.maps import FREE, OCCUPIED, OccupancyMap, load_map, save_map
 from navkit.metrics import episode_metrics
 from navkit.registry import make_planner
-from navkit.scenarios import make_scenario
-from navkit.sim import run_episode
+from navkit.routes import NO_ROUTE_STATUS, SubgoalTracker, clearance_grid, plan_route
+from navkit.scenarios import load_scenario, make_scenario
+from navkit.sim import Outcome, Simulation, run_episode
 
 _KEYS = ("outcome", "n_collisions", "length", "time", "curvature", "delta_theta", "min_clearance")
 
@@ -183,3 +190,203 @@ def test_existing_scenes_unchanged(key: str) -> None:
 def test_existing_scenes_unchanged_all(key: str) -> None:
     family, planner, seed = key.split("/")
     assert _fingerprint(family, planner, int(seed)) == FINGERPRINTS[key]
+
+
+# ---------------------------------------------------------------------------------------
+# Global planner and sub-goal rule
+# ---------------------------------------------------------------------------------------
+
+
+def _corridor_scene(tmp_path: Path, goal: tuple[float, float, float] = (1.0, 4.0, math.pi)) -> Path:
+    """An L-shaped free region in a 5 m x 5 m map: a corridor along y = 1 m and one up x = 4 m."""
+    cells = np.full((100, 100), OCCUPIED, dtype=np.uint8)
+    cells[5:95, 5:35] = FREE  # bottom corridor, y 0.25-1.75 m
+    cells[65:95, 5:95] = FREE  # right corridor, x 3.25-4.75 m
+    cells[5:95, 65:95] = FREE  # top corridor, y 3.25-4.75 m
+    save_map(OccupancyMap(cells, 0.05), tmp_path / "l.yaml")
+    data = {
+        "map": "l.yaml",
+        "robots": [{"start": [1.0, 1.0, 0.0], "goal": list(goal)}],
+        "route": "auto",
+    }
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(data))
+    return tmp_path / "s.yaml"
+
+
+def test_astar_cost_equals_dijkstra() -> None:
+    """The A* cell path's cost equals the shortest-path cost of scipy's Dijkstra on the same
+    8-connected graph (the heuristic is admissible)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import dijkstra
+
+    from navkit.routes import _astar
+
+    rng = np.random.default_rng(0)
+    nx, ny, h, infl, pref, w = 30, 25, 0.1, 0.2, 0.6, 2.0
+    dist = rng.uniform(0.0, 1.0, size=(nx, ny))
+    dist[rng.uniform(size=(nx, ny)) < 0.25] = 0.0
+    dist[0, 0] = dist[-1, -1] = 1.0
+
+    def step_cost(d: float, diag: bool) -> float:
+        pen = min(max(1.0 - (d - infl) / (pref - infl), 0.0), 1.0)
+        return (math.sqrt(2.0) if diag else 1.0) * h * (1.0 + w * pen)
+
+    rows, cols, vals = [], [], []
+    for i in range(nx):
+        for j in range(ny):
+            for di in (-1, 0, 1):
+                for dj in (-1, 0, 1):
+                    a, b = i + di, j + dj
+                    if (di or dj) and 0 <= a < nx and 0 <= b < ny and dist[a, b] >= infl:
+                        rows.append(i * ny + j)
+                        cols.append(a * ny + b)
+                        vals.append(step_cost(dist[a, b], bool(di and dj)))
+    graph = coo_matrix((vals, (rows, cols)), shape=(nx * ny, nx * ny)).tocsr()
+    best = dijkstra(graph, indices=0)[nx * ny - 1]
+    path = _astar(dist, 0, 0, nx - 1, ny - 1, h, infl, pref, w, 0.0)
+    if not np.isfinite(best):
+        assert len(path) == 0
+        return
+    cost = sum(
+        step_cost(dist[b[0], b[1]], bool(abs(b - a).sum() == 2))
+        for a, b in itertools.pairwise(path)
+    )
+    assert cost == pytest.approx(best, rel=1e-9)
+
+
+def test_route_keeps_clear_of_walls_and_ends_at_the_goal(tmp_path: Path) -> None:
+    sc = load_scenario(_corridor_scene(tmp_path))
+    grid = sc.occupancy_map()
+    cg = clearance_grid(sc, grid, sc.route_config)
+    start, goal = np.array(sc.robots[0].start), np.array(sc.robots[0].goal)
+    route = plan_route(cg, start, goal, sc.route_config)
+    assert route is not None
+    np.testing.assert_allclose(route.poses[0, :2], start[:2])
+    np.testing.assert_allclose(route.poses[-1], goal)
+    # Around the L: at least the Manhattan-like detour, at most a generous bound.
+    assert 3.0 + 3.0 + 3.0 - 1.0 < route.length < 12.0
+    for a, b in zip(route.poses[:-1], route.poses[1:], strict=True):
+        assert cg.segment_clearance(a, b) >= sc.route_config.inflation - 1e-9 or (
+            min(np.hypot(*(a[:2] - start[:2])), np.hypot(*(b[:2] - goal[:2]))) < 0.6
+        )
+
+
+def test_subgoal_rule(tmp_path: Path) -> None:
+    sc = load_scenario(_corridor_scene(tmp_path))
+    cfg = sc.route_config
+    cg = clearance_grid(sc, sc.occupancy_map(), cfg)
+    goal = np.array(sc.robots[0].goal)
+    route = plan_route(cg, np.array(sc.robots[0].start), goal, cfg)
+    assert route is not None
+    tr = SubgoalTracker(cg, goal, cfg, route)
+    # At the start the sub-goal is the route's point one look-ahead ahead (it is in sight).
+    sg = tr.subgoal(1.0, 1.0, 0.0)
+    np.testing.assert_allclose(sg, route.point_at(cfg.lookahead), atol=1e-9)
+    # Near the corner the look-ahead point is round it: the sub-goal is pulled back into sight.
+    for x in np.arange(1.0, 4.01, 0.1):
+        sg = tr.subgoal(float(x), 1.0, 0.0)
+        assert cg.segment_clearance(np.array((x, 1.0)), sg) >= cfg.sight_clearance
+        # at most a look-ahead along the route from the robot's projection (chord <= arc)
+        proj = route.point_at(route.progress)
+        assert 0.0 < np.hypot(sg[0] - proj[0], sg[1] - proj[1]) <= cfg.lookahead + 1e-6
+    # The end of the route is the goal pose itself.
+    assert np.array_equal(tr.subgoal(1.5, 4.0, 0.0), goal)
+
+
+def test_off_route_replans_from_the_robot(tmp_path: Path) -> None:
+    sc = load_scenario(_corridor_scene(tmp_path))
+    cfg = sc.route_config
+    cg = clearance_grid(sc, sc.occupancy_map(), cfg)
+    goal = np.array(sc.robots[0].goal)
+    route = plan_route(cg, np.array(sc.robots[0].start), goal, cfg)
+    tr = SubgoalTracker(cg, goal, cfg, route)
+    tr.subgoal(1.0, 1.0, 0.0)
+    tr.subgoal(4.0, 2.5, 5.0)  # far from the route's progress point: blocked
+    assert tr.statuses.get("route_replan") == 1
+    assert tr.route is not None and np.hypot(*(tr.route.poses[0, :2] - (4.0, 2.5))) < 1e-9
+    tr.subgoal(1.0, 4.0, 5.1)  # blocked again, but within replan_period: no re-plan
+    assert tr.statuses.get("route_replan") == 1
+
+
+def test_no_route_is_an_outcome_not_a_crash(tmp_path: Path) -> None:
+    # A goal in a walled-off pocket of the bottom corridor.
+    p = _corridor_scene(tmp_path, goal=(2.0, 1.0, 0.0))
+    grid = load_map(tmp_path / "l.yaml")
+    cells = grid.cells.copy()
+    cells[30:32, :] = OCCUPIED  # wall across the bottom corridor at x = 1.5 m
+    save_map(OccupancyMap(cells, 0.05), tmp_path / "l.yaml")
+    sc = load_scenario(p)
+    ep = run_episode(sc, make_planner("straight"), record_scene=False)[0]
+    assert ep.outcome is Outcome.NO_ROUTE
+    assert ep.plan_statuses == {NO_ROUTE_STATUS: 1}
+    assert ep.error is not None and "no route" in ep.error
+    assert len(ep.commands) == 0
+
+
+def test_planner_gets_the_subgoal_and_success_is_the_goal(tmp_path: Path) -> None:
+    sc = load_scenario(_corridor_scene(tmp_path))
+    sim = Simulation(sc)
+    obs = sim.observe(0)
+    assert obs.route is not None
+    assert not np.allclose(obs.goal, sc.robots[0].goal)
+    st = sim.robots[0].state
+    c, s = math.cos(st.theta), math.sin(st.theta)
+    dx, dy = obs.goal[0] - st.x, obs.goal[1] - st.y
+    np.testing.assert_allclose(obs.relative_goal[:2], [c * dx + s * dy, -s * dx + c * dy])
+    np.testing.assert_allclose(sim.goals[0], sc.robots[0].goal)
+    assert Simulation(sc, route="none").observe(0).route is None
+
+
+def test_explicit_waypoints(tmp_path: Path) -> None:
+    p = _corridor_scene(tmp_path)
+    data = yaml.safe_load(p.read_text())
+    data["route"] = [[4.0, 1.0], [4.0, 4.0]]
+    p.write_text(yaml.safe_dump(data))
+    sc = load_scenario(p)
+    sim = Simulation(sc)
+    tr = sim.trackers[0]
+    assert tr is not None and tr.route is not None
+    np.testing.assert_allclose(tr.route.poses[:, :2], [[1, 1], [4, 1], [4, 4], [1, 4]])
+    data["robots"].append({"start": [1.0, 4.0, 0.0], "goal": [2.0, 4.0, 0.0]})
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="explicit waypoints need a one-robot scene"):
+        load_scenario(p)
+    data["route"] = "sometimes"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError, match="route: must be one of"):
+        load_scenario(p)
+
+
+def test_a_route_takes_the_straight_planner_through_a_building() -> None:
+    sc = make_scenario("hall", 0)
+    routed = run_episode(sc, make_planner("straight"), record_scene=False)[0]
+    assert routed.outcome is Outcome.SUCCESS
+    assert routed.route is not None
+    plain = run_episode(sc, make_planner("straight"), record_scene=False, route="none")[0]
+    assert plain.outcome is Outcome.COLLISION_STATIC and plain.route is None
+
+
+def test_route_option_is_part_of_the_scene_identity() -> None:
+    from navkit.evaluation.compare_cli import RoutedRunner
+    from navkit.evaluation.manifest import scene_hash
+    from navkit.evaluation.store import RunKey
+
+    hashes = {scene_hash("hall"), RoutedRunner("auto").scene_hash("hall")}
+    hashes.add(RoutedRunner(route="none").scene_hash("hall"))
+    assert len(hashes) == 3
+    key = RunKey(planner="straight", follower="pure_pursuit", scenario="hall", seed=0, episode=0)
+    assert RoutedRunner(route="auto").run(key)[0].outcome == "success"
+    assert RoutedRunner(route="none").run(key)[0].outcome == "collision_static"
+
+
+def test_cli_route_option_and_bad_map(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from navkit.cli import main
+
+    assert main(["run", "--planner", "straight", "--scenario", "hall", "--route", "none"]) == 0
+    out = capsys.readouterr().out
+    assert "route none" in out and "collision_static" in out
+    p = _corridor_scene(tmp_path)
+    (tmp_path / "l.yaml").write_text("image: l.pgm\nresolution: -1\norigin: [0, 0, 0]\n")
+    assert main(["run", "--planner", "straight", "--scenario", str(p)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "resolution: must be positive" in err[0]
