@@ -92,8 +92,8 @@ class NetworkParams:
     net_arch: tuple[int, ...] = (128, 128)
     channels: tuple[int, int, int] = (8, 16, 32)
     """Output channels of the extractor's convolutions: PathRL's (``learned/configs/
-    default.yaml``), as the paper uses one extractor for all methods. The PPO checkpoint
-    shipped in session 1 was trained with (16, 32, 32); its zip keeps its own layout."""
+    default.yaml``), as the paper uses one extractor for all methods. The shipped PPO
+    checkpoint was trained with (16, 32, 32); its zip keeps its own layout."""
 
 
 def _default_curriculum() -> Curriculum:

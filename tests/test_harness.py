@@ -692,8 +692,8 @@ def test_a_new_checkpoint_is_a_new_configuration(tmp_path: Path) -> None:
 
 
 def test_speed_sweep_drives_each_point_at_its_speed(tmp_path: Path) -> None:
-    """Each point of the speed figure is run at its own maximum speed (until session 7 every
-    0.2 m/s policy kept its training speed and the curves were flat)."""
+    """Each point of the speed figure is run at its own maximum speed (a 0.2 m/s policy that
+    kept its training speed would give a flat curve)."""
     import dataclasses
 
     from navkit.evaluation import reports as rp

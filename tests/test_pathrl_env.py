@@ -597,7 +597,7 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
         assert {k: v for k, v in cfg.items() if k != "env"} == {
             k: v for k, v in default.items() if k != "env"
         }, name
-    # the session-6 fine-tune: relative's env plus its follower and the steering penalty, one
+    # the fine-tune: relative's env plus its follower and the steering penalty, one
     # stage over five families, its own learning_starts, wall limit and evaluation families
     ft = to_mapping(load_config("relative_la45"))
     relative = to_mapping(load_config("relative"))
@@ -614,7 +614,7 @@ def test_bundled_training_configs_resolve_as_documented() -> None:
     }
     (stage,) = ft["curriculum"]["stages"]
     assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
-    # the session-7 continuation: the fine-tune's config with one stage weighted to the static
+    # the continuation: the fine-tune's config with one stage weighted to the static
     # families and a 50-min wall limit, nothing else
     st = to_mapping(load_config("relative_la45_static"))
     assert st["env"] == ft["env"] and st["sac"] == ft["sac"]

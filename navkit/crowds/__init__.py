@@ -1,4 +1,4 @@
-"""Reactive crowd models for pedestrians (issue 3).
+"""Reactive crowd models for pedestrians.
 
 * :mod:`navkit.crowds.orca`: ``OrcaAgents``, optimal reciprocal collision avoidance
   (van den Berg et al. 2011, following the RVO2 reference library), registered as the
