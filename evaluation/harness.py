@@ -112,9 +112,9 @@ class CoreRunner:
     """Modules the forkserver imports once, so each worker starts with them loaded."""
 
     def _scenario(self, key: RunKey) -> Any:
-        from navkit.evaluation.manifest import resolve_variant
+        from navkit.scenarios import resolve_scenario
 
-        return resolve_variant(key.scenario, key.seed)
+        return resolve_scenario(key.scenario, key.seed)
 
     def run(self, key: RunKey) -> list[RobotResult]:
         from navkit.metrics import episode_metrics

@@ -25,7 +25,6 @@ world built, agents included, so an unknown agent model is one line, not a store
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 import re
 import zlib
@@ -37,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from navkit.config import ConfigError
+from navkit.scenarios import resolve_scenario, split_variant
 
 _FAMILY_RE = re.compile(r"^[^,\s]+$")
 """A family, a YAML path or a variant: anything without commas or whitespace."""
@@ -49,44 +49,6 @@ class ManifestEntry:
     scenario: str
     episode: int
     seed: int
-
-
-VARIANT_SEP = "@"
-"""``family@key=value;...`` is a scenario variant: the family's scene with robot limits
-overridden (e.g. ``static16@max_speed=0.4`` for the speed-robustness sweep)."""
-
-
-def split_variant(name: str) -> tuple[str, dict[str, str]]:
-    """``"static16@max_speed=0.4"`` -> ``("static16", {"max_speed": "0.4"})``."""
-    base, sep, rest = name.partition(VARIANT_SEP)
-    opts: dict[str, str] = {}
-    if sep:
-        for item in rest.split(";"):
-            k, eq, v = item.partition("=")
-            if not eq or not k.strip():
-                raise ConfigError(f"scenario {name!r}: variant {item!r} is not key=value")
-            opts[k.strip()] = v.strip()
-    return base, opts
-
-
-def resolve_variant(name: str, seed: int) -> Any:
-    """The :class:`navkit.scenarios.Scenario` of ``name`` (family, YAML file or variant) for
-    ``seed``. Variant keys are :class:`navkit.robot.RobotConfig` fields; an unknown key or
-    invalid value raises :class:`ConfigError` naming the known ones."""
-    from navkit.config import from_mapping, to_mapping
-    from navkit.robot import RobotConfig
-    from navkit.scenarios import resolve_scenario
-
-    base, opts = split_variant(name)
-    sc = resolve_scenario(base, seed)
-    if not opts:
-        return sc
-    robot = from_mapping(
-        RobotConfig, {**to_mapping(sc.robot), **opts}, where=f"scenario {name!r}: robot"
-    )
-    return dataclasses.replace(
-        sc, robot=robot, name=f"{sc.name}{VARIANT_SEP}{name.partition(VARIANT_SEP)[2]}"
-    )
 
 
 def scene_source(name: str) -> Path | None:
@@ -132,7 +94,7 @@ def validate_scenario(name: str, seed: int) -> Any:
     from navkit.validate import check_scenario
 
     try:
-        sc = resolve_variant(name, seed)
+        sc = resolve_scenario(name, seed)
     except ConfigError:
         raise
     except (TypeError, ValueError, OSError) as e:

@@ -162,7 +162,7 @@ def _spec_paths(spec: str) -> list[str]:
 
 
 def _scenario_path(name: str) -> str | None:
-    from navkit.evaluation.manifest import VARIANT_SEP
+    from navkit.scenarios import VARIANT_SEP
 
     base = name.partition(VARIANT_SEP)[0]
     return base if os.path.exists(base) else None
@@ -231,7 +231,7 @@ def _rewrite_spec(spec: str, mapping: Mapping[str, str]) -> str:
 def rewrite_key(key: RunKey, mapping: Mapping[str, str]) -> RunKey:
     """``key`` with every shipped path in its planner/follower options and scenario name
     replaced by the worker's local copy."""
-    from navkit.evaluation.manifest import VARIANT_SEP
+    from navkit.scenarios import VARIANT_SEP
 
     if not mapping:
         return key

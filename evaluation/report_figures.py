@@ -9,10 +9,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from navkit.evaluation.manifest import resolve_variant
 from navkit.evaluation.report_experiments import Availability, TableSpec, _metric_specs
 from navkit.evaluation.store import ERROR_OUTCOME
 from navkit.evaluation.tables import build_table
+
+from navkit.scenarios import resolve_scenario
 
 CAUSES = {
     "collision_static": "static collision",
@@ -100,7 +101,7 @@ def _replay(
     from navkit.registry import make_follower, make_planner
     from navkit.sim import run_episode
 
-    sc = resolve_variant(scenario, seed)
+    sc = resolve_scenario(scenario, seed)
     p = make_planner(spec)
     f = None if follower == "none" else make_follower(follower)
     eps = run_episode(

@@ -746,13 +746,42 @@ def _generate(
         return None
 
 
+VARIANT_SEP = "@"
+"""``family@key=value;...`` is a scenario variant: the family's (or file's) scene with robot
+limits overridden (e.g. ``static16@max_speed=0.4`` for the speed-robustness sweep)."""
+
+
+def split_variant(name: str) -> tuple[str, dict[str, str]]:
+    """``"static16@max_speed=0.4"`` -> ``("static16", {"max_speed": "0.4"})``."""
+    base, sep, rest = name.partition(VARIANT_SEP)
+    opts: dict[str, str] = {}
+    if sep:
+        for item in rest.split(";"):
+            k, eq, v = item.partition("=")
+            if not eq or not k.strip():
+                raise ConfigError(f"scenario {name!r}: variant {item!r} is not key=value")
+            opts[k.strip()] = v.strip()
+    return base, opts
+
+
 def resolve_scenario(name_or_path: str, seed: int) -> Scenario:
-    """A family name (generated for ``seed``) or a path to a scenario YAML file."""
-    if name_or_path in FAMILIES or name_or_path in MAP_FAMILIES:
-        return make_scenario(name_or_path, seed)
-    if name_or_path.endswith((".yaml", ".yml")) or Path(name_or_path).exists():
-        return load_scenario(name_or_path)
-    raise ConfigError(
-        f"scenario: unknown family {name_or_path!r}; known families are "
-        f"{sorted(FAMILIES) + sorted(MAP_FAMILIES)} (or give a path to a YAML file)"
+    """A family name (generated for ``seed``) or a path to a scenario YAML file, optionally a
+    variant (``static16@max_speed=0.4``: keys are :class:`~navkit.robot.RobotConfig` fields;
+    an unknown key or invalid value raises :class:`ConfigError` naming the known ones)."""
+    base, opts = split_variant(name_or_path)
+    if base in FAMILIES:
+        sc = make_scenario(base, seed)
+    elif base.endswith((".yaml", ".yml")) or Path(base).exists():
+        sc = load_scenario(base)
+    else:
+        raise ConfigError(
+            f"scenario: unknown family {base!r}; known families are "
+            f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+        )
+    if not opts:
+        return sc
+    robot = from_mapping(
+        RobotConfig, {**to_mapping(sc.robot), **opts}, where=f"scenario {name_or_path!r}: robot"
     )
+    variant = name_or_path.partition(VARIANT_SEP)[2]
+    return replace(sc, robot=robot, name=f"{sc.name}{VARIANT_SEP}{variant}")

@@ -461,17 +461,17 @@ class TestCompareCli:
 
 
 def test_scenario_variants_share_scenes_and_override_the_robot() -> None:
-    from navkit.evaluation.manifest import resolve_variant
+    from navkit.scenarios import resolve_scenario
 
     base = build_manifest(["static16"], 3, seed=2)
     fast = build_manifest(["static16@max_speed=0.4"], 3, seed=2)
     assert [e.seed for e in base] == [e.seed for e in fast]
-    sc0 = resolve_variant("static16", base.entries[0].seed)
-    sc = resolve_variant("static16@max_speed=0.4", base.entries[0].seed)
+    sc0 = resolve_scenario("static16", base.entries[0].seed)
+    sc = resolve_scenario("static16@max_speed=0.4", base.entries[0].seed)
     assert sc.robot.max_speed == 0.4 and sc0.robot.max_speed == 0.6
     assert sc.circles == sc0.circles and sc.robots == sc0.robots
     with pytest.raises(ConfigError, match="known keys"):
-        resolve_variant("static16@maxspeed=0.4", 1)
+        resolve_scenario("static16@maxspeed=0.4", 1)
 
 
 def test_reports_small_with_unavailable_methods(tmp_path: Path) -> None:

@@ -224,3 +224,20 @@ def test_corridor_windowed_grid_equals_full_grid() -> None:
                 assert got == _corridor_full_grid(sc, st, gl), (fam, seed, st, gl)
                 answers.append(got)
     assert any(answers) and not all(answers)  # both outcomes were exercised
+
+
+def test_variant_overrides_only_the_robot_limits():
+    """``family@key=value`` is read by the core, so ``navkit run`` and ``compare`` agree."""
+    import dataclasses
+
+    from navkit.scenarios import resolve_scenario
+
+    base = resolve_scenario("static16", 3)
+    var = resolve_scenario("static16@max_speed=0.4;max_steer=0.5", 3)
+    assert (var.robot.max_speed, var.robot.max_steer) == (0.4, 0.5)
+    assert var.name == "static16-3@max_speed=0.4;max_steer=0.5"
+    assert dataclasses.replace(var, robot=base.robot, name=base.name) == base
+    with pytest.raises(ConfigError, match=r"unknown key\(s\) \['maxspeed'\]"):
+        resolve_scenario("static16@maxspeed=0.4", 3)
+    with pytest.raises(ConfigError, match="is not key=value"):
+        resolve_scenario("static16@max_speed", 3)

@@ -4,15 +4,15 @@ speed-robustness test) commands fractions of the tested robot's ``max_speed``.""
 from __future__ import annotations
 
 import pytest
-from navkit.evaluation.manifest import resolve_variant
 
 from navkit.planning import CommandPlan, PathPlan, PlannerContext
 from navkit.registry import make_planner
+from navkit.scenarios import resolve_scenario
 from navkit.sim import Simulation
 
 
 def _first_plan(spec: str, scenario: str) -> object:
-    sc = resolve_variant(scenario, 3)
+    sc = resolve_scenario(scenario, 3)
     planner = make_planner(spec)
     planner.reset(PlannerContext(sc, sc.robot, 0, 3))
     obs = Simulation(sc, None, 3).observe(0, costmap=True)
