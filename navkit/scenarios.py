@@ -769,14 +769,14 @@ def resolve_scenario(name_or_path: str, seed: int) -> Scenario:
     variant (``static16@max_speed=0.4``: keys are :class:`~navkit.robot.RobotConfig` fields;
     an unknown key or invalid value raises :class:`ConfigError` naming the known ones)."""
     base, opts = split_variant(name_or_path)
-    if base in FAMILIES:
+    if base in FAMILIES or base in MAP_FAMILIES:
         sc = make_scenario(base, seed)
     elif base.endswith((".yaml", ".yml")) or Path(base).exists():
         sc = load_scenario(base)
     else:
         raise ConfigError(
             f"scenario: unknown family {base!r}; known families are "
-            f"{sorted(FAMILIES)} (or give a path to a YAML file)"
+            f"{sorted(FAMILIES) + sorted(MAP_FAMILIES)} (or give a path to a YAML file)"
         )
     if not opts:
         return sc
