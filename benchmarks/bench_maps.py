@@ -1,7 +1,9 @@
 """Occupancy-grid maps and global routes (``make bench``): median and p95, one process.
 
 * the laser (``Simulation.scan``) per step on static16 scenes (the baseline) and on a
-  1000 x 1000-cell map (50 m x 50 m at 0.05 m: rooms, doors and clutter), in the same run;
+  1000 x 1000-cell map (50 m x 50 m at 0.05 m: rooms, doors and clutter), interleaved pose
+  by pose in the same run; and the grid march the map laser falls back to where more than
+  48 of the map's boxes are in range;
 * the footprint clearance (``World.static_clearance``) on both;
 * the global route (:func:`navkit.routes.plan_route`) between far-apart free points of the
   1000 x 1000 map, and the one-time costs per map (loading the image, the clearance grid
@@ -62,19 +64,31 @@ def _free_poses(sim: Simulation, k: int, rng: np.random.Generator) -> list[tuple
     return out
 
 
-def _time_scans(sim: Simulation, poses: list[tuple[float, ...]]) -> tuple[list[float], ...]:
-    scans, clears = [], []
+def _place(sim: Simulation, pose: tuple[float, ...]) -> np.ndarray:
+    """Put robot 0's footprint centre at ``pose``; returns its footprint box."""
+    x, y, th = pose
     st = sim.robots[0].state
     off = sim.robot_config.center_offset
-    for x, y, th in poses:
-        st.x, st.y, st.theta = x - off * math.cos(th), y - off * math.sin(th), th
-        t0 = time.perf_counter()
-        sim.scan(0)
-        scans.append(time.perf_counter() - t0)
-        box = np.array([x, y, 0.3, 0.2, th])
-        t0 = time.perf_counter()
-        sim.world.static_clearance(box)
-        clears.append(time.perf_counter() - t0)
+    st.x, st.y, st.theta = x - off * math.cos(th), y - off * math.sin(th), th
+    return np.array([x, y, 0.3, 0.2, th])
+
+
+def _time_pair(
+    sims: list[Simulation], poses: list[list[tuple[float, ...]]], rounds: int
+) -> tuple[list[list[float]], list[list[float]]]:
+    """Scan and clearance times [s] in each world, interleaved pose by pose, so that the load
+    of a shared machine weighs on every world alike."""
+    scans: list[list[float]] = [[] for _ in sims]
+    clears: list[list[float]] = [[] for _ in sims]
+    for k in range(rounds):
+        for w, sim in enumerate(sims):
+            box = _place(sim, poses[w][k % len(poses[w])])
+            t0 = time.perf_counter()
+            sim.scan(0)
+            scans[w].append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            sim.world.static_clearance(box)
+            clears[w].append(time.perf_counter() - t0)
     return scans, clears
 
 
@@ -85,17 +99,9 @@ def main() -> None:
     args = ap.parse_args()
     rng = np.random.default_rng(0)
 
-    # Baseline: static16 scenes, the same number of poses over 10 seeds.
-    base_scan: list[float] = []
-    base_clear: list[float] = []
-    for seed in range(10):
-        sim = Simulation(make_scenario("static16", seed), seed=seed)
-        poses = _free_poses(sim, args.poses // 10, rng)
-        _time_scans(sim, poses[:5])  # compile / warm
-        a, b = _time_scans(sim, poses)
-        base_scan += a
-        base_clear += b
-
+    # Baseline: static16 scenes (10 seeds) and the big map, timed in the same loop.
+    base_sims = [Simulation(make_scenario("static16", seed), seed=seed) for seed in range(10)]
+    base_poses = [_free_poses(s, max(args.poses // 10, 1), rng) for s in base_sims]
     with tempfile.TemporaryDirectory() as tmp:
         grid = building()
         yaml_path = save_map(grid, Path(tmp) / "big.yaml")
@@ -103,7 +109,7 @@ def main() -> None:
         loaded = load_map(yaml_path)
         t_load = time.perf_counter() - t0
         t0 = time.perf_counter()
-        _ = loaded.distance, loaded.skip
+        _ = loaded.distance, loaded.runs
         t_edt = time.perf_counter() - t0
         t0 = time.perf_counter()
         n_rects = len(loaded.rects)
@@ -115,25 +121,49 @@ def main() -> None:
         sc = load_scenario(scene)
         sim = Simulation(sc)
         poses = _free_poses(sim, args.poses, rng)
-        _time_scans(sim, poses[:5])
-        map_scan, map_clear = _time_scans(sim, poses)
+        base_scan: list[float] = []
+        base_clear: list[float] = []
+        map_scan: list[float] = []
+        map_clear: list[float] = []
+        per = max(args.poses // 10, 1)
+        _time_pair([base_sims[0], sim], [base_poses[0], poses], 20)  # compile / warm
+        for seed in range(10):
+            chunk = poses[seed * per : (seed + 1) * per] or poses
+            (a, m), (b, n) = _time_pair([base_sims[seed], sim], [base_poses[seed], chunk], per)
+            base_scan += a
+            map_scan += m
+            base_clear += b
+            map_clear += n
+
+        # The grid march alone (what a map with more than RectIndex.MAX_GATHERED boxes in
+        # range uses), on the same poses.
+        from navkit._kernels import grid_laser_scan
+
+        g = sim.world.grid
+        assert g is not None
+        ca, sa = sim.laser.cos_angles, sim.laser.sin_angles
+        grid_march: list[float] = []
+        for x, y, th in poses:
+            t0 = time.perf_counter()
+            grid_laser_scan(x, y, th, ca, sa, g.runs, g.resolution, sim.sensor.max_range)
+            grid_march.append(time.perf_counter() - t0)
 
         cfg = sc.route_config
         t0 = time.perf_counter()
         cg = clearance_grid(sc, sim.world.grid, cfg)
         t_cg = time.perf_counter() - t0
-        ends = [p for p in _free_poses(sim, 4 * args.routes, rng)]
+        ends = _free_poses(sim, 4 * args.routes, rng)
         plan_route(cg, np.array(ends[0]), np.array(ends[1]), cfg)  # compile
         routes: list[float] = []
         lengths: list[float] = []
         k = 0
         while len(routes) < args.routes and k + 1 < len(ends):
-            a, b = np.array(ends[k]), np.array(ends[k + 1])
+            pa, pb = np.array(ends[k]), np.array(ends[k + 1])
             k += 2
-            if math.hypot(*(a[:2] - b[:2])) < 25.0:
+            if math.hypot(*(pa[:2] - pb[:2])) < 25.0:
                 continue
             t0 = time.perf_counter()
-            r = plan_route(cg, a, b, cfg)
+            r = plan_route(cg, pa, pb, cfg)
             routes.append(time.perf_counter() - t0)
             lengths.append(r.length if r is not None else math.nan)
 
@@ -142,6 +172,7 @@ def main() -> None:
     print(f"  static16 scenes        {_stats(base_scan)}")
     print(f"  1000 x 1000 map        {_stats(map_scan)}")
     print(f"  ratio of medians       {ms / bs:.2f} (target <= 2)")
+    print(f"  grid march (fallback)  {_stats(grid_march)}")
     print("footprint clearance per step (World.static_clearance):")
     print(f"  static16 scenes        {_stats(base_clear)}")
     print(f"  1000 x 1000 map        {_stats(map_clear)}")

@@ -19,6 +19,59 @@ from numba import njit
 from navkit.geometry import FloatArray
 
 
+@njit(cache=True)
+def _scan_rect(
+    out: FloatArray,
+    ux: FloatArray,
+    uy: FloatArray,
+    ox: float,
+    oy: float,
+    rects: FloatArray,
+    k: int,
+    max_range: float,
+) -> bool:  # pragma: no cover - compiled
+    """Lower ``out`` (ranges [m] of beams of world directions ``(ux, uy)`` from ``(ox, oy)``)
+    to the hits on box ``rects[k]`` (slab method in the box's frame). True if the origin is
+    inside the box (the caller zeroes the scan)."""
+    nb = out.shape[0]
+    c = math.cos(rects[k, 4])
+    s = math.sin(rects[k, 4])
+    hx = 0.5 * rects[k, 2]
+    hy = 0.5 * rects[k, 3]
+    dx = ox - rects[k, 0]
+    dy = oy - rects[k, 1]
+    if math.sqrt(dx * dx + dy * dy) - math.sqrt(hx * hx + hy * hy) >= max_range:
+        return False
+    px = c * dx + s * dy
+    py = -s * dx + c * dy
+    if abs(px) <= hx and abs(py) <= hy:
+        return True
+    for b in range(nb):
+        vx = c * ux[b] + s * uy[b]
+        vy = -s * ux[b] + c * uy[b]
+        t0 = -math.inf
+        t1 = math.inf
+        if vx != 0.0:
+            a1 = (-hx - px) / vx
+            a2 = (hx - px) / vx
+            t0 = max(t0, min(a1, a2))
+            t1 = min(t1, max(a1, a2))
+        elif abs(px) > hx:
+            continue
+        if vy != 0.0:
+            a1 = (-hy - py) / vy
+            a2 = (hy - py) / vy
+            t0 = max(t0, min(a1, a2))
+            t1 = min(t1, max(a1, a2))
+        elif abs(py) > hy:
+            continue
+        if t1 >= t0 and t1 >= 0.0:
+            t = max(t0, 0.0)
+            if t < out[b]:
+                out[b] = t
+    return False
+
+
 @njit(cache=True, fastmath=False)
 def laser_scan(
     ox: float,
@@ -71,42 +124,9 @@ def laser_scan(
             if t < out[b]:
                 out[b] = t
     for k in range(rects.shape[0]):
-        c = math.cos(rects[k, 4])
-        s = math.sin(rects[k, 4])
-        hx = 0.5 * rects[k, 2]
-        hy = 0.5 * rects[k, 3]
-        dx = ox - rects[k, 0]
-        dy = oy - rects[k, 1]
-        if math.sqrt(dx * dx + dy * dy) - math.sqrt(hx * hx + hy * hy) >= max_range:
-            continue
-        px = c * dx + s * dy
-        py = -s * dx + c * dy
-        if abs(px) <= hx and abs(py) <= hy:
+        if _scan_rect(out, ux, uy, ox, oy, rects, k, max_range):
             out[:] = 0.0
             return out
-        for b in range(nb):
-            vx = c * ux[b] + s * uy[b]
-            vy = -s * ux[b] + c * uy[b]
-            t0 = -math.inf
-            t1 = math.inf
-            if vx != 0.0:
-                a1 = (-hx - px) / vx
-                a2 = (hx - px) / vx
-                t0 = max(t0, min(a1, a2))
-                t1 = min(t1, max(a1, a2))
-            elif abs(px) > hx:
-                continue
-            if vy != 0.0:
-                a1 = (-hy - py) / vy
-                a2 = (hy - py) / vy
-                t0 = max(t0, min(a1, a2))
-                t1 = min(t1, max(a1, a2))
-            elif abs(py) > hy:
-                continue
-            if t1 >= t0 and t1 >= 0.0:
-                t = max(t0, 0.0)
-                if t < out[b]:
-                    out[b] = t
     if walls:
         for b in range(nb):
             t = math.inf
@@ -264,61 +284,105 @@ def grid_laser_scan(
     ox: float,
     oy: float,
     theta: float,
-    angles: FloatArray,
-    solid: np.ndarray,
-    skip: FloatArray,
+    cos_a: FloatArray,
+    sin_a: FloatArray,
+    runs: np.ndarray,
     res: float,
     max_range: float,
 ) -> FloatArray:  # pragma: no cover - compiled
-    """Ranges [m] of beams at ``angles`` (robot frame) from the sensor pose to the first solid
-    cell (its square's boundary, exactly), ``max_range`` if none is met.
+    """Ranges [m] of beams at angles ``a`` (robot frame, given as ``cos_a = cos(a)`` and
+    ``sin_a = sin(a)``) from the sensor pose to the first solid cell (its square's boundary,
+    exactly), ``max_range`` if none is met.
 
-    Each beam alternates two moves: where the cell's ``skip`` distance (free space around it,
-    :attr:`navkit.maps.OccupancyMap.skip`) exceeds a cell, it jumps that far; otherwise it
-    steps to the next cell boundary (Amanatides-Woo traversal). The jumps make open space
-    cheap; the steps make the hit distance exact."""
-    nb = angles.shape[0]
-    nx = solid.shape[0]
-    ny = solid.shape[1]
+    ``runs`` (:attr:`navkit.maps.OccupancyMap.runs`, uint8) is 0 on solid cells and ``k + 1``
+    on a free cell from any point of which a ray travels ``k`` cells [``k res`` m] without
+    meeting a solid cell. A beam jumps that far while ``k >= 2`` and otherwise walks the
+    cells it crosses one by one (Amanatides-Woo traversal, incremental: a comparison, an
+    addition and one byte load per cell); the jumps make open space cheap, the walk makes the
+    hit distance exact."""
+    nb = cos_a.shape[0]
+    nx = runs.shape[0]
+    ny = runs.shape[1]
     out = np.full(nb, max_range)
     inv = 1.0 / res
     i0 = math.floor(ox * inv)
     j0 = math.floor(oy * inv)
-    if i0 < 0 or j0 < 0 or i0 >= nx or j0 >= ny or solid[i0, j0] != 0:
+    if i0 < 0 or j0 < 0 or i0 >= nx or j0 >= ny or runs[i0, j0] == 0:
         out[:] = 0.0
         return out
+    ct = math.cos(theta)
+    st = math.sin(theta)
     for b in range(nb):
-        a = theta + angles[b]
-        ux = math.cos(a)
-        uy = math.sin(a)
+        ux = ct * cos_a[b] - st * sin_a[b]
+        uy = st * cos_a[b] + ct * sin_a[b]
         t = 0.0
+        hit = max_range
         while t < max_range:
             px = ox + t * ux
             py = oy + t * uy
             i = math.floor(px * inv)
             j = math.floor(py * inv)
-            if i < 0 or j < 0 or i >= nx or j >= ny or solid[i, j] != 0:
+            if i < 0 or j < 0 or i >= nx or j >= ny:
+                hit = t
                 break
-            s = skip[i, j]
-            if s > res:
-                t += s
+            c = runs[i, j]
+            if c == 0:
+                hit = t
+                break
+            if c >= 3:
+                t += (c - 1) * res
                 continue
-            # Exit of the current cell along the ray.
-            tx = math.inf
+            # Walk cell by cell from (px, py).
             if ux > 0.0:
-                tx = ((i + 1) * res - px) / ux
+                si = 1
+                dtx = res / ux
+                tmx = t + ((i + 1) * res - px) / ux
             elif ux < 0.0:
-                tx = (i * res - px) / ux
-            ty = math.inf
+                si = -1
+                dtx = -res / ux
+                tmx = t + (i * res - px) / ux
+            else:
+                si = 0
+                dtx = math.inf
+                tmx = math.inf
             if uy > 0.0:
-                ty = ((j + 1) * res - py) / uy
+                sj = 1
+                dty = res / uy
+                tmy = t + ((j + 1) * res - py) / uy
             elif uy < 0.0:
-                ty = (j * res - py) / uy
-            te = min(tx, ty)
-            # Step just past the boundary so the next cell is the neighbour entered.
-            t += max(te, 0.0) + 1e-9
-        if t < out[b]:
-            out[b] = max(t, 0.0)
+                sj = -1
+                dty = -res / uy
+                tmy = t + (j * res - py) / uy
+            else:
+                sj = 0
+                dty = math.inf
+                tmy = math.inf
+            jump = False
+            while True:
+                if tmx < tmy:
+                    t = tmx
+                    tmx += dtx
+                    i += si
+                else:
+                    t = tmy
+                    tmy += dty
+                    j += sj
+                if t >= max_range:
+                    break
+                if i < 0 or j < 0 or i >= nx or j >= ny:
+                    hit = t
+                    break
+                c = runs[i, j]
+                if c == 0:
+                    hit = t
+                    break
+                if c >= 5:
+                    jump = True
+                    break
+            if not jump:
+                break
+            t += 1e-9
+        out[b] = min(max(hit, 0.0), max_range)
     return out
 
 
@@ -452,3 +516,234 @@ def grid_rectangles(solid: np.ndarray) -> np.ndarray:  # pragma: no cover - comp
         open_end[:] = new_end
         open_id[:] = new_id
     return out[:n].copy()
+
+
+# -- a map's boxes with a block index (navkit.maps.OccupancyMap.rect_index) -----------------
+# Blocks of side ``block`` [m] over the map; ``starts`` (nbx * nby + 1) and ``items`` list, per
+# block (index bx * nby + by), the boxes whose axis-aligned extent overlaps it (CSR layout).
+# ``stamp`` (K + 1,) de-duplicates boxes met in several blocks; stamp[K] is the running id.
+
+
+@njit(cache=True)
+def gather_rects(
+    x0: float,
+    y0: float,
+    x1: float,
+    y1: float,
+    block: float,
+    nbx: int,
+    nby: int,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamp: np.ndarray,
+    out: np.ndarray,
+) -> int:  # pragma: no cover - compiled
+    """Write into ``out`` the indices of the boxes listed in the blocks that overlap the
+    rectangle [x0, x1] x [y0, y1] [m], each once; return how many (at most ``len(out)``; the
+    count goes on past it so the caller can tell the buffer was too small)."""
+    k_id = stamp.shape[0] - 1
+    stamp[k_id] += 1
+    sid = stamp[k_id]
+    bx0 = max(math.floor(x0 / block), 0)
+    by0 = max(math.floor(y0 / block), 0)
+    bx1 = min(math.floor(x1 / block), nbx - 1)
+    by1 = min(math.floor(y1 / block), nby - 1)
+    n = 0
+    cap = out.shape[0]
+    for bx in range(bx0, bx1 + 1):
+        for by in range(by0, by1 + 1):
+            b = bx * nby + by
+            for q in range(starts[b], starts[b + 1]):
+                r = items[q]
+                if stamp[r] != sid:
+                    stamp[r] = sid
+                    if n < cap:
+                        out[n] = r
+                    n += 1
+    return n
+
+
+@njit(cache=True)
+def _scan_aabb(
+    out: FloatArray,
+    ux: FloatArray,
+    uy: FloatArray,
+    ox: float,
+    oy: float,
+    rects: FloatArray,
+    k: int,
+    max_range: float,
+) -> bool:  # pragma: no cover - compiled
+    """:func:`_scan_rect` for an axis-aligned box (yaw 0, as a map's boxes are)."""
+    hx = 0.5 * rects[k, 2]
+    hy = 0.5 * rects[k, 3]
+    px = ox - rects[k, 0]
+    py = oy - rects[k, 1]
+    # Distance from the origin to the box; beyond the range no beam can hit it.
+    qx = max(abs(px) - hx, 0.0)
+    qy = max(abs(py) - hy, 0.0)
+    if qx * qx + qy * qy >= max_range * max_range:
+        return False
+    if abs(px) <= hx and abs(py) <= hy:
+        return True
+    for b in range(out.shape[0]):
+        vx = ux[b]
+        vy = uy[b]
+        t0 = -math.inf
+        t1 = math.inf
+        if vx != 0.0:
+            a1 = (-hx - px) / vx
+            a2 = (hx - px) / vx
+            t0 = max(t0, min(a1, a2))
+            t1 = min(t1, max(a1, a2))
+        elif abs(px) > hx:
+            continue
+        if vy != 0.0:
+            a1 = (-hy - py) / vy
+            a2 = (hy - py) / vy
+            t0 = max(t0, min(a1, a2))
+            t1 = min(t1, max(a1, a2))
+        elif abs(py) > hy:
+            continue
+        if t1 >= t0 and t1 >= 0.0:
+            t = max(t0, 0.0)
+            if t < out[b]:
+                out[b] = t
+    return False
+
+
+@njit(cache=True)
+def map_laser_scan(
+    out: FloatArray,
+    ox: float,
+    oy: float,
+    theta: float,
+    cos_a: FloatArray,
+    sin_a: FloatArray,
+    rects: FloatArray,
+    block: float,
+    nbx: int,
+    nby: int,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamp: np.ndarray,
+    buffer: np.ndarray,
+    runs: np.ndarray,
+    res: float,
+    max_range: float,
+) -> None:  # pragma: no cover - compiled
+    """Lower the ranges ``out`` [m] of beams at angles ``a`` (``cos_a``, ``sin_a``, robot
+    frame) to the hits on a map's solid cells. The map's boxes within ``max_range`` are
+    gathered from the block index and intersected exactly (slab method, as the other boxes);
+    where more than ``len(buffer)`` of them are in range (a cluttered, scanned map), the grid
+    is marched instead (:func:`grid_laser_scan`). Both give the same ranges (to 1e-9 m)."""
+    nb = out.shape[0]
+    n = gather_rects(
+        ox - max_range,
+        oy - max_range,
+        ox + max_range,
+        oy + max_range,
+        block,
+        nbx,
+        nby,
+        starts,
+        items,
+        stamp,
+        buffer,
+    )
+    if n > buffer.shape[0]:
+        g = grid_laser_scan(ox, oy, theta, cos_a, sin_a, runs, res, max_range)
+        for b in range(nb):
+            if g[b] < out[b]:
+                out[b] = g[b]
+        return
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    ux = np.empty(nb)
+    uy = np.empty(nb)
+    for b in range(nb):
+        ux[b] = ct * cos_a[b] - st * sin_a[b]
+        uy[b] = st * cos_a[b] + ct * sin_a[b]
+    w = runs.shape[0] * res
+    h = runs.shape[1] * res
+    if not (0.0 <= ox < w and 0.0 <= oy < h):
+        out[:] = 0.0
+        return
+    for q in range(n):
+        if _scan_aabb(out, ux, uy, ox, oy, rects, buffer[q], max_range):
+            out[:] = 0.0
+            return
+    # The map's edge is solid too.
+    for b in range(nb):
+        t = math.inf
+        if ux[b] > 0.0:
+            t = (w - ox) / ux[b]
+        elif ux[b] < 0.0:
+            t = -ox / ux[b]
+        if uy[b] > 0.0:
+            t = min(t, (h - oy) / uy[b])
+        elif uy[b] < 0.0:
+            t = min(t, -oy / uy[b])
+        t = max(t, 0.0)
+        if t < out[b]:
+            out[b] = t
+
+
+@njit(cache=True)
+def map_box_clearance(
+    box: FloatArray,
+    rects: FloatArray,
+    block: float,
+    nbx: int,
+    nby: int,
+    starts: np.ndarray,
+    items: np.ndarray,
+    stamp: np.ndarray,
+    buffer: np.ndarray,
+    solid: np.ndarray,
+    distance: FloatArray,
+    res: float,
+    cap: float,
+) -> float:  # pragma: no cover - compiled
+    """Distance [m] from the oriented box (5,) to a map's solid cells (0 when touching; the
+    map's edge counts): exact below ``cap`` [m], at least ``cap`` beyond. The map's boxes
+    within ``cap`` of the box are gathered from the block index and measured exactly; with
+    more than ``len(buffer)`` of them, :func:`grid_box_clearance` is used instead."""
+    hx = 0.5 * box[2]
+    hy = 0.5 * box[3]
+    rb = math.sqrt(hx * hx + hy * hy)
+    reach = cap + rb
+    n = gather_rects(
+        box[0] - reach,
+        box[1] - reach,
+        box[0] + reach,
+        box[1] + reach,
+        block,
+        nbx,
+        nby,
+        starts,
+        items,
+        stamp,
+        buffer,
+    )
+    if n > buffer.shape[0]:
+        return grid_box_clearance(box, solid, distance, res, cap)
+    w = solid.shape[0] * res
+    h = solid.shape[1] * res
+    c = math.cos(box[4])
+    s = math.sin(box[4])
+    p = _corners(box[0], box[1], c, s, hx, hy)
+    d = cap
+    for k in range(4):
+        d = min(d, max(min(p[k, 0], p[k, 1], w - p[k, 0], h - p[k, 1]), 0.0))
+    for q in range(n):
+        k = buffer[q]
+        dx = rects[k, 0] - box[0]
+        dy = rects[k, 1] - box[1]
+        rk = 0.5 * math.sqrt(rects[k, 2] ** 2 + rects[k, 3] ** 2)
+        if math.sqrt(dx * dx + dy * dy) - rb - rk >= d:
+            continue
+        d = min(d, _box_box_distance(box, rects[k]))
+        if d <= 0.0:
+            return 0.0
+    return d

@@ -167,6 +167,14 @@ class OccupancyMap:
         )
 
     @cached_property
+    def runs(self) -> NDArray[np.uint8]:
+        """``(nx, ny)`` uint8 for the grid laser: 0 on solid cells, else ``k + 1`` with ``k``
+        the whole cells of :attr:`skip` (at most 254)."""
+        k = np.minimum(np.floor(self.skip / self.resolution), 254.0).astype(np.uint8) + 1
+        k[self.solid != 0] = 0
+        return np.ascontiguousarray(k)
+
+    @cached_property
     def rects(self) -> FloatArray:
         """The solid cells as axis-aligned boxes ``(K, 5)`` (cx, cy, length, width, 0) [m]
         (module docstring)."""
@@ -187,6 +195,11 @@ class OccupancyMap:
         r = self.rects
         return 0.5 * np.hypot(r[:, 2], r[:, 3])
 
+    @cached_property
+    def rect_index(self) -> RectIndex:
+        """The block index of :attr:`rects` the laser and clearance kernels use."""
+        return RectIndex(self.rects, self.width, self.height)
+
     def rects_near(self, x: float, y: float, reach: float) -> FloatArray:
         """Those of :attr:`rects` that come within ``reach`` [m] of ``(x, y)``."""
         r = self.rects
@@ -198,19 +211,113 @@ class OccupancyMap:
 
     def box_clearance(self, box: FloatArray, cap: float = 2.0) -> float:
         """Distance [m] from an oriented box (5,) to the nearest solid cell (0 when touching);
-        exact below ``cap`` [m], a lower bound of at least ``cap`` beyond it."""
-        from navkit._kernels import grid_box_clearance
+        exact below ``cap`` [m], at least ``cap`` beyond it."""
+        from navkit._kernels import map_box_clearance
 
+        ix = self.rect_index
         return float(
-            grid_box_clearance(
-                np.asarray(box, dtype=float), self.solid, self.distance, self.resolution, cap
+            map_box_clearance(
+                np.asarray(box, dtype=float),
+                self.rects,
+                ix.block,
+                ix.nbx,
+                ix.nby,
+                ix.starts,
+                ix.items,
+                ix.stamp,
+                ix.buffer,
+                self.solid,
+                self.distance,
+                self.resolution,
+                cap,
             )
+        )
+
+    def scan_into(
+        self,
+        out: FloatArray,
+        x: float,
+        y: float,
+        theta: float,
+        cos_a: FloatArray,
+        sin_a: FloatArray,
+        max_range: float,
+    ) -> None:
+        """Lower laser ranges ``out`` [m] (beams at angles with cosines ``cos_a`` and sines
+        ``sin_a``, robot frame) from the sensor pose ``(x, y, theta)`` to the map's cells."""
+        from navkit._kernels import map_laser_scan
+
+        rects, block, nbx, nby, starts, items, stamp, buffer, runs, res = self._scan_args
+        map_laser_scan(
+            out,
+            x,
+            y,
+            theta,
+            cos_a,
+            sin_a,
+            rects,
+            block,
+            nbx,
+            nby,
+            starts,
+            items,
+            stamp,
+            buffer,
+            runs,
+            res,
+            max_range,
+        )
+
+    @cached_property
+    def _scan_args(self) -> tuple[Any, ...]:
+        ix = self.rect_index
+        return (
+            self.rects,
+            ix.block,
+            ix.nbx,
+            ix.nby,
+            ix.starts,
+            ix.items,
+            ix.stamp,
+            ix.buffer,
+            self.runs,
+            self.resolution,
         )
 
     def fingerprint(self) -> bytes:
         """Bytes that identify the grid (cells, resolution, origin), for caches and hashes."""
         head = np.array([self.resolution, *self.origin, self.nx, self.ny], dtype=float)
         return head.tobytes() + self.cells.tobytes()
+
+
+class RectIndex:
+    """A block index of a map's boxes (CSR lists of the boxes overlapping each block of side
+    ``block`` [m]) and the scratch arrays of the kernels that gather from it. Why: the laser
+    and the clearance then test only the handful of boxes near the robot, exactly, with the
+    same slab and box-distance code as the scene's own boxes; a step on a map costs what a
+    step among as many discs and boxes costs."""
+
+    MAX_GATHERED = 48
+    """More boxes than this within range and the kernels march the grid instead."""
+
+    def __init__(self, rects: FloatArray, width: float, height: float, block: float = 2.0):
+        self.block = float(block)
+        self.nbx = max(math.ceil(width / block), 1)
+        self.nby = max(math.ceil(height / block), 1)
+        lists: list[list[int]] = [[] for _ in range(self.nbx * self.nby)]
+        for k, (cx, cy, ln, wd, _) in enumerate(np.asarray(rects).reshape(-1, 5)):
+            bx0 = max(math.floor((cx - 0.5 * ln) / block), 0)
+            bx1 = min(math.floor((cx + 0.5 * ln) / block), self.nbx - 1)
+            by0 = max(math.floor((cy - 0.5 * wd) / block), 0)
+            by1 = min(math.floor((cy + 0.5 * wd) / block), self.nby - 1)
+            for bx in range(bx0, bx1 + 1):
+                for by in range(by0, by1 + 1):
+                    lists[bx * self.nby + by].append(k)
+        sizes = np.array([len(v) for v in lists], dtype=np.int64)
+        self.starts = np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
+        self.items = np.array([k for v in lists for k in v], dtype=np.int64)
+        self.stamp = np.zeros(len(rects) + 1, dtype=np.int64)
+        self.buffer = np.zeros(self.MAX_GATHERED, dtype=np.int64)
 
 
 def _read_image(path: Path, where: str) -> tuple[NDArray[np.float64], NDArray[np.bool_] | None]:

@@ -177,6 +177,9 @@ class Laser:
         self.angles = config.beam_angles
         self._cos = np.cos(self.angles)
         self._sin = np.sin(self.angles)
+        self.cos_angles = self._cos
+        """cos of each beam angle (for the grid laser kernel)."""
+        self.sin_angles = self._sin
 
     def scan(
         self,

@@ -36,7 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navkit._kernels import box_clearance, grid_laser_scan, laser_scan
+from navkit._kernels import box_clearance, laser_scan
 from navkit.agents import ExternalAgents
 from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
 from navkit.paths import TrackedPath
@@ -274,7 +274,35 @@ class Simulation:
             boxes = self._other_robot_boxes(i)
             if len(boxes):
                 rects = np.concatenate((rects, boxes))
-        ranges = laser_scan(
+        if w.grid is not None:
+            # The map kernel sees the map's cells and its edge (the arena's walls); the
+            # analytic kernel only runs for what lies on top of the map.
+            if len(circles) or len(rects):
+                ranges = laser_scan(
+                    x,
+                    y,
+                    th,
+                    self.laser.angles,
+                    circles,
+                    rects,
+                    w.width,
+                    w.height,
+                    False,
+                    self.sensor.max_range,
+                )
+            else:
+                ranges = np.full(len(self.laser.angles), self.sensor.max_range)
+            w.grid.scan_into(
+                ranges,
+                x,
+                y,
+                th,
+                self.laser.cos_angles,
+                self.laser.sin_angles,
+                self.sensor.max_range,
+            )
+            return ranges
+        return laser_scan(
             x,
             y,
             th,
@@ -286,22 +314,6 @@ class Simulation:
             w.walls,
             self.sensor.max_range,
         )
-        if w.grid is not None:
-            g = w.grid
-            ranges = np.minimum(
-                ranges,
-                grid_laser_scan(
-                    x,
-                    y,
-                    th,
-                    self.laser.angles,
-                    g.solid,
-                    g.skip,
-                    g.resolution,
-                    self.sensor.max_range,
-                ),
-            )
-        return ranges
 
     def goal_for(self, i: int) -> FloatArray:
         """The goal robot ``i``'s planner is given: its sub-goal on the route in a routed

@@ -120,15 +120,7 @@ class World:
             _k.box_clearance(box, self.circles, self.rects, self.width, self.height, self.walls)
         )
         if self.grid is not None and c > 0.0:
-            g = self.grid
-            c = min(
-                c,
-                float(
-                    _k.grid_box_clearance(
-                        box, g.solid, g.distance, g.resolution, GRID_CLEARANCE_CAP
-                    )
-                ),
-            )
+            c = min(c, self.grid.box_clearance(box, GRID_CLEARANCE_CAP))
         return c
 
     def disc_clearance(

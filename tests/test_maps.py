@@ -122,14 +122,36 @@ def test_grid_laser_equals_exact_ray_box_ranges() -> None:
     worst = 0.0
     for _ in range(60):
         x, y, th = rng.uniform(0, g.width), rng.uniform(0, g.height), rng.uniform(-3, 3)
-        a = K.grid_laser_scan(x, y, th, angles, g.solid, g.skip, g.resolution, 4.0)
+        a = K.grid_laser_scan(x, y, th, np.cos(angles), np.sin(angles), g.runs, g.resolution, 4.0)
         b = K.laser_scan(x, y, th, angles, np.zeros((0, 3)), g.rects, g.width, g.height, True, 4.0)
         worst = max(worst, float(np.abs(a - b).max()))
     assert worst < 1e-6
 
 
-def test_grid_clearance_equals_exact_box_clearance() -> None:
+@pytest.mark.parametrize("buffer", [48, 1])
+def test_map_laser_equals_exact_ranges(buffer: int) -> None:
+    """The map laser (block index of boxes; with a 1-box buffer, the grid march) against the
+    exact laser on all the map's boxes."""
+    from navkit.maps import RectIndex
+
+    g = _grid(4)
+    ix = g.rect_index
+    ix.buffer = np.zeros(buffer, dtype=np.int64)
+    rng = np.random.default_rng(8)
+    angles = np.linspace(-math.pi / 2, math.pi / 2, 180)
+    for _ in range(60):
+        x, y, th = rng.uniform(0, g.width), rng.uniform(0, g.height), rng.uniform(-3, 3)
+        got = np.full(len(angles), 4.0)
+        g.scan_into(got, x, y, th, np.cos(angles), np.sin(angles), 4.0)
+        b = K.laser_scan(x, y, th, angles, np.zeros((0, 3)), g.rects, g.width, g.height, True, 4.0)
+        assert np.abs(got - b).max() < 1e-6
+    assert RectIndex.MAX_GATHERED == 48
+
+
+@pytest.mark.parametrize("buffer", [48, 1])
+def test_grid_clearance_equals_exact_box_clearance(buffer: int) -> None:
     g = _grid(2)
+    g.rect_index.buffer = np.zeros(buffer, dtype=np.int64)
     rng = np.random.default_rng(6)
     for _ in range(200):
         box = np.array(
