@@ -26,7 +26,6 @@ with warnings.catch_warnings():
     warnings.simplefilter("ignore", DeprecationWarning)  # lark-parser, under -W error
     rclpy = pytest.importorskip("rclpy", reason="the ROS 2 extra is not installed (navkit[ros])")
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
 from navkit.metrics import episode_metrics
 from navkit.registry import make_planner
@@ -54,14 +53,14 @@ def context():
 
 
 def _episode(context, planner: str, family: str, seed: int, command_type: str):
-    from navkit.ros.node import NavkitNode
+    from navkit.ros.node import NavkitNode, make_executor
     from navkit.ros.sim_bridge import SimRobotNode, drive_lockstep
 
     sc = resolve_scenario(family, seed)
     params = {"planner": planner, "trigger": "scan", "command_type": command_type, "seed": seed}
     nav = NavkitNode(params, context=context)
     robot = SimRobotNode(sc, seed, command_type, context=context)
-    ex = SingleThreadedExecutor(context=context)
+    ex = make_executor(context)
     ex.add_node(nav)
     ex.add_node(robot)
     try:
@@ -93,14 +92,14 @@ def test_route_path_is_followed_to_its_end(context):
     import numpy as np
 
     from navkit.ros import convert
-    from navkit.ros.node import NavkitNode
+    from navkit.ros.node import NavkitNode, make_executor
     from navkit.ros.sim_bridge import SimRobotNode
 
     sc = resolve_scenario("empty", 0)
     nav = NavkitNode({"planner": "straight", "trigger": "scan"}, context=context)
     robot = SimRobotNode(sc, 0, "twist", context=context)
     pub = robot.create_publisher(convert.Path, "route", 10)
-    ex = SingleThreadedExecutor(context=context)
+    ex = make_executor(context)
     ex.add_node(nav)
     ex.add_node(robot)
     try:
@@ -133,13 +132,13 @@ def test_route_path_is_followed_to_its_end(context):
 
 
 def test_timer_brakes_on_stale_data(context):
-    from navkit.ros.node import NavkitNode
+    from navkit.ros.node import NavkitNode, make_executor
     from navkit.ros.sim_bridge import SimRobotNode
 
     sc = resolve_scenario("empty", 0)
     nav = NavkitNode({"planner": "straight", "scan_timeout": 0.3}, context=context)
     robot = SimRobotNode(sc, 0, "twist", context=context)
-    ex = SingleThreadedExecutor(context=context)
+    ex = make_executor(context)
     ex.add_node(nav)
     ex.add_node(robot)
     try:
@@ -186,3 +185,46 @@ def test_cli_refuses_a_wrong_typed_ros_parameter(context, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and "control_rate" in err[0], err
+
+
+def test_navkit_ros_process_drives_the_robot_and_stops_on_sigterm(context):
+    # the real command line, in its own process, over shared memory
+    import signal
+    import subprocess
+    import sys
+
+    from navkit.ros.node import make_executor
+    from navkit.ros.sim_bridge import SimRobotNode, drive_lockstep
+
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="SHM", ROS_DOMAIN_ID=str(DOMAIN))
+    cmd = [sys.executable, "-m", "navkit.cli", "ros", "--planner", "straight"]
+    proc = subprocess.Popen(
+        [*cmd, "--ros-args", "-p", "trigger:=scan"],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+    sc = resolve_scenario("empty", 0)
+    robot = SimRobotNode(sc, 0, "twist", context=context)
+    ex = make_executor(context)
+    ex.add_node(robot)
+    try:
+        deadline = time.monotonic() + 30.0
+        while (
+            robot.scan_pub.get_subscription_count() == 0
+            or robot.goal_pub.get_subscription_count() == 0
+        ):
+            assert proc.poll() is None, proc.communicate()[0]
+            assert time.monotonic() < deadline, "the node was not discovered"
+            ex.spin_once(timeout_sec=0.1)
+        r = drive_lockstep(ex, robot, wait=10.0)
+    finally:
+        ex.shutdown()
+        robot.destroy_node()
+        proc.send_signal(signal.SIGTERM)
+        out = proc.communicate(timeout=20)[0]
+    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    assert (r.outcome, r.time) == (m["outcome"], pytest.approx(m["time"], abs=1e-9))
+    assert proc.returncode == 0, out
+    assert "SIGTERM" in out and "Traceback" not in out

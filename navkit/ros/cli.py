@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import signal
 import warnings
 from typing import Any
 
@@ -56,6 +57,13 @@ def add_ros_parser(sub: Any) -> None:
         "--domain-id", type=_domain_id, default=None, help="ROS_DOMAIN_ID (default: the env's)"
     )
     p.add_argument(
+        "--executor",
+        choices=("events", "single"),
+        default="events",
+        help="rclpy executor: events (EventsExecutor, the fastest) or single "
+        "(SingleThreadedExecutor)",
+    )
+    p.add_argument(
         "--ros-args",
         dest="ros_args",
         nargs=argparse.REMAINDER,
@@ -82,7 +90,7 @@ def _import_rclpy() -> Any:
 def _cmd_ros(args: argparse.Namespace) -> int:
     configure_middleware(args.transport, args.domain_id)
     rclpy = _import_rclpy()
-    from navkit.ros.node import NavkitNode
+    from navkit.ros.node import NavkitNode, make_executor
 
     overrides: dict[str, Any] = {"planner": args.planner}
     if args.follower is not None:
@@ -91,7 +99,6 @@ def _cmd_ros(args: argparse.Namespace) -> int:
         overrides["command_type"] = args.command_type
     ros_args = ["navkit", "--ros-args", *args.ros_args] if args.ros_args else ["navkit"]
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
 
     context = Context()
     try:
@@ -99,12 +106,23 @@ def _cmd_ros(args: argparse.Namespace) -> int:
     except Exception as e:  # rcl's argument parser: bad -p / -r syntax
         raise NavkitError(f"--ros-args: {str(e).strip().splitlines()[0]}") from None
     node = None
+    stop: list[int] = []
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop.append(signum)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         node = NavkitNode(overrides, context=context)
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(context, args.executor)
         executor.add_node(node)
-        executor.spin()
+        while not stop and context.ok():
+            executor.spin_once(timeout_sec=0.1)
+        if stop:
+            node.stop_robot(f"signal {signal.Signals(stop[0]).name}")
     finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if node is not None:
             node.core.close()
             node.destroy_node()

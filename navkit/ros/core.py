@@ -22,10 +22,11 @@ What the observation holds, and how it differs from the simulator's:
   mounting offset to the footprint centre. A scan with other beams (a 270-degree or 360-beam
   laser) is rendered from its own beam angles;
 * ``circles``: the obstacles classical planners and PathRL's safety check read are the laser
-  returns themselves, in the odometry frame, one zero-radius disc per occupied cell of
-  ``obstacle_cell`` [m]. The simulator gives the true shapes of the obstacles within sensor
-  range, including those behind the robot that a 180-degree laser does not see; there is
-  no ``rects`` and no arena wall (the context's scenario has ``walls=False``);
+  returns themselves, in the odometry frame, as zero-radius discs (consecutive beams ending
+  in one ``obstacle_cell`` give one). The simulator gives the true shapes of the obstacles
+  within sensor range, including those behind the robot that a 180-degree laser does not
+  see; there is no ``rects`` and no arena wall (the context's scenario has
+  ``walls=False``);
 * ``agents``: empty (no people tracker); PSD's pedestrian map is blank;
 * ``bounds``: a box around the start and the goal of the current goal, widened by
   ``max_range`` (the region OMPL and TEB search);
@@ -97,7 +98,8 @@ class NodeConfig:
     max_range: float = 4.0
     """[m] Returns at or beyond this count as no return (the learned planners' training)."""
     obstacle_cell: float = 0.05
-    """[m] Cell in which laser returns are merged into one obstacle point."""
+    """[m] Consecutive laser returns in one cell of this size are merged into one obstacle
+    point (for planners that read ``obs.circles``)."""
     costmap_size: int = 84
     costmap_resolution: float = 0.05
     costmap_rows_behind: int = 21
@@ -376,21 +378,32 @@ class NavCore:
         return out
 
     def obstacle_points(self) -> FloatArray:
-        """The returns as zero-radius discs (M, 3) in the odometry frame, one per occupied
-        ``obstacle_cell``, placed with the current pose."""
+        """The returns as zero-radius discs (M, 3) in the odometry frame, placed with the
+        current pose; consecutive beams ending in the same ``obstacle_cell`` give one point."""
+        c = self._scan_cache
+        key = (self.state.x, self.state.y, self.state.theta)
+        if c.get("circles_pose") == key:
+            cached: FloatArray = c["circles"]
+            return cached
         _, _, fwd, left = self._points()
         if len(fwd) == 0:
             return EMPTY_CIRCLES
         s = self.state
         off = self.robot.center_offset
-        c, si = math.cos(s.theta), math.sin(s.theta)
-        x = s.x + off * c + c * fwd - si * left
-        y = s.y + off * si + si * fwd + c * left
+        co, si = math.cos(s.theta), math.sin(s.theta)
+        x = s.x + off * co + co * fwd - si * left
+        y = s.y + off * si + si * fwd + co * left
         cell = self.config.obstacle_cell
-        keys = np.floor(np.column_stack((x, y)) / cell).astype(np.int64)
-        _, first = np.unique(keys, axis=0, return_index=True)
-        first.sort()
-        return np.column_stack((x[first], y[first], np.zeros(len(first))))
+        kx = np.floor(x / cell)
+        ky = np.floor(y / cell)
+        keep = np.ones(len(x), dtype=bool)
+        keep[1:] = (kx[1:] != kx[:-1]) | (ky[1:] != ky[:-1])
+        out = np.zeros((int(keep.sum()), 3))
+        out[:, 0] = x[keep]
+        out[:, 1] = y[keep]
+        c["circles_pose"] = key
+        c["circles"] = out
+        return out
 
     def observe(self, t: float, costmap: bool, path: TrackedPath | None) -> Observation:
         """The planner observation at episode time ``t`` [s]."""
