@@ -57,12 +57,14 @@ nav:
   - Home: index.md
   - Concepts and architecture: concepts.md
   - Scenarios: scenarios.md
+  - Maps and global routes: maps.md
   - Planners and followers: planners.md
   - Options reference: options.md
   - Command-line reference: cli.md
   - Training: training.md
   - Evaluation: evaluation.md
   - Running on Ray: ray.md
+  - ROS 2 node and bags: ros2.md
   - Results: results/index.md
   - Benchmarks: benchmarks.md
   - Models: models.md
