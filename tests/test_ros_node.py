@@ -178,13 +178,23 @@ def test_parameters_of_the_wrong_type_are_refused(context):
         assert "\n" not in str(e.value)
 
 
-def test_cli_refuses_a_wrong_typed_ros_parameter(context, capsys):
+@pytest.mark.parametrize(
+    "ros_args, needle",
+    [
+        (["-p", "control_rate:=fast"], "control_rate"),
+        (["-p", "robot.wheelbase:=-1.0"], "robot.wheelbase"),
+        (["-p"], "--ros-args"),  # rcl's own parser; its log line is held back
+        (["--params-file", "/no/such/navkit.yaml"], "--ros-args"),
+    ],
+)
+def test_cli_refuses_bad_ros_parameters_in_one_line(context, capfd, ros_args, needle):
+    # capfd: rcl writes to file descriptor 2 directly
     from navkit.cli import main
 
-    rc = main(["ros", "--planner", "straight", "--ros-args", "-p", "control_rate:=fast"])
-    err = capsys.readouterr().err.strip().splitlines()
+    rc = main(["ros", "--planner", "straight", "--ros-args", *ros_args])
+    err = capfd.readouterr().err.strip().splitlines()
     assert rc == 2
-    assert len(err) == 1 and "control_rate" in err[0], err
+    assert len(err) == 1 and needle in err[0], err
 
 
 def test_navkit_ros_process_drives_the_robot_and_stops_on_sigterm(context):

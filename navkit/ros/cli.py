@@ -7,9 +7,14 @@ without the extra; without it ``navkit ros`` prints how to install it and exits 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
+import os
 import signal
+import sys
+import tempfile
 import warnings
+from collections.abc import Iterator
 from typing import Any
 
 from navkit.config import NavkitError
@@ -87,6 +92,28 @@ def _import_rclpy() -> Any:
     return rclpy
 
 
+class _Held:
+    text = ""
+
+
+@contextlib.contextmanager
+def _stderr_held() -> Iterator[_Held]:
+    """Hold what C code writes to file descriptor 2 (rcl's log lines) during the block; the
+    caller prints it if the block succeeds."""
+    held = _Held()
+    sys.stderr.flush()
+    saved = os.dup(2)
+    with tempfile.TemporaryFile() as tmp:
+        os.dup2(tmp.fileno(), 2)
+        try:
+            yield held
+        finally:
+            os.dup2(saved, 2)
+            os.close(saved)
+            tmp.seek(0)
+            held.text = tmp.read().decode(errors="replace")
+
+
 def _cmd_ros(args: argparse.Namespace) -> int:
     configure_middleware(args.transport, args.domain_id)
     rclpy = _import_rclpy()
@@ -102,9 +129,12 @@ def _cmd_ros(args: argparse.Namespace) -> int:
 
     context = Context()
     try:
-        rclpy.init(args=ros_args, context=context)
-    except Exception as e:  # rcl's argument parser: bad -p / -r syntax
+        with _stderr_held() as held:
+            rclpy.init(args=ros_args, context=context)
+    except Exception as e:  # rcl's argument parser: bad -p / -r syntax, unreadable file
+        # rcl has logged its own line too; ours replaces it
         raise NavkitError(f"--ros-args: {str(e).strip().splitlines()[0]}") from None
+    sys.stderr.write(held.text)
     node = None
     stop: list[int] = []
 

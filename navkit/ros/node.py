@@ -41,6 +41,21 @@ from navkit.ros.core import (
 NODE_NAME = "navkit"
 
 
+def _parameter_of(message: str) -> str:
+    """A config error ``field: problem`` with the field as the node's parameter name
+    (``wheelbase: ...`` -> ``robot.wheelbase: ...``)."""
+    from navkit.robot import RobotConfig
+
+    field, sep, rest = message.partition(":")
+    node_fields = {f.name for f in fields(NodeConfig)}
+    if sep and field not in node_fields:
+        if field in {f.name for f in fields(RobotConfig)}:
+            field = "robot." + field
+        elif field == "sensor_range":
+            field = "max_range"
+    return f"{field}{sep}{rest}"
+
+
 EXECUTORS = ("events", "single")
 """``events``: rclpy's EventsExecutor (about 0.04 ms per hop here against 0.25 ms, and a
 p95 of 0.24 ms against 4.6 ms); ``single``: the SingleThreadedExecutor."""
@@ -84,7 +99,7 @@ class NavkitNode(Node):
         try:
             self.config = NodeConfig(**kw)
         except ConfigError as e:
-            raise ParameterError(f"ROS parameter {e}") from None
+            raise ParameterError(f"ROS parameter {_parameter_of(str(e))}") from None
         self.topics = {k: values[k] for k in TOPICS}
         self.frames = {k: values[k] for k in FRAMES}
         if not self.topics["cmd_topic"]:
