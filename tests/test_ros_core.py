@@ -174,17 +174,22 @@ def test_stale_data_brakes_with_a_timer():
     assert out is not None and (out.status, out.v) == ("brake", 0.0)
 
 
-def test_route_poses_are_the_goal_sequence():
+def test_route_subgoal_is_navkits_lookahead_rule():
     core = NavCore(NodeConfig(planner="straight", route_lookahead=0.5))
     scan = Scan(np.full(180, 9.0), -math.pi / 2, math.pi / 179, 0.0, 4.0, 0.0)
     core.set_scan(scan)
     core.set_odom(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
-    core.set_goal(np.array([2.0, 2.0, 0.0]), [np.array([0.3, 0.0, 0]), np.array([2.0, 0.0, 0])])
-    core.step(0.0)
-    np.testing.assert_array_equal(core.goal_array, [2.0, 0.0, 0])  # (0.3, 0) is passed
-    core.set_odom(1.8, 0.0, 0.0, 0.3, 0.0, 0.1)
+    core.set_goal(np.array([2.0, 2.0, 1.0]), np.array([[2.0, 0.0, 0.0]]))  # an L: east, north
+    out = core.step(0.0)
+    np.testing.assert_allclose(core.goal_array[:2], [0.5, 0.0])  # 0.5 m along the route
+    assert out is not None and out.path is not None  # straight to the sub-goal
+    np.testing.assert_allclose(out.path[-1, :2], [0.5, 0.0], atol=1e-9)
+    core.set_odom(1.8, 0.1, 0.0, 0.3, 0.0, 0.1)
     core.step(0.1)
-    np.testing.assert_array_equal(core.goal_array, [2.0, 2.0, 0.0])  # the goal itself
+    np.testing.assert_allclose(core.goal_array[:2], [2.0, 0.3], atol=1e-9)  # round the corner
+    core.set_odom(2.0, 1.7, 1.5, 0.3, 0.0, 0.2)
+    core.step(0.2)
+    np.testing.assert_array_equal(core.goal_array, [2.0, 2.0, 1.0])  # the goal at the end
 
 
 def test_parameters_of_the_wrong_type_are_refused_in_one_line():

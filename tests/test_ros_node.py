@@ -123,7 +123,8 @@ def test_route_path_is_followed_to_its_end(context):
             if rep.reached[0] or rep.collision[0]:
                 break
         assert rep.reached[0]
-        assert closest <= nav.config.route_lookahead  # it went by the waypoint
+        print("closest to the waypoint", closest)
+        assert closest <= 0.5  # it went by the waypoint (the direct line is 1.1 m from it)
     finally:
         ex.shutdown()
         nav.core.close()

@@ -83,10 +83,10 @@ class NodeConfig:
     speed [m/s], angular.z front-wheel angle [rad]."""
     goal_tolerance: float = 0.2
     """Goal reached when base_link is within this distance [m] of the goal."""
-    route_lookahead: float = 1.0
-    """[m] Route poses within this distance of base_link are passed; the first one beyond it
-    is the planner's goal (a look-ahead point on a dense route, the next waypoint on a sparse
-    one); the goal itself is the route's last pose."""
+    route_lookahead: float = 2.0
+    """[m] With a route, the planner's goal is the route's point this far beyond the robot's
+    projection on it (navkit's one sub-goal rule, :class:`navkit.routes.SubgoalTracker`;
+    ``RouteConfig.lookahead``), and the route's last pose at its end."""
     scan_timeout: float = 0.5
     """[s] With ``trigger=timer``, brake when the newest scan or odometry is older."""
     laser_x: float = 0.0
@@ -229,6 +229,21 @@ class StepOutput:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+def _no_map_grid() -> Any:
+    from navkit.routes import ClearanceGrid
+
+    class NoMap(ClearanceGrid):
+        """No map: every segment is clear (the sub-goal rule's sight test always passes)."""
+
+        def __init__(self) -> None:
+            super().__init__(np.full((1, 1), math.inf), 1.0)
+
+        def segment_clearance(self, a: FloatArray, b: FloatArray) -> float:
+            return math.inf
+
+    return NoMap()
+
+
 class _RobotView:
     def __init__(self, state: RobotState) -> None:
         self.state = state
@@ -279,8 +294,12 @@ class NavCore:
         self.scan: Scan | None = None
         self._scan_cache: dict[str, Any] = {}
         self.goal: FloatArray | None = None
-        self.route: list[FloatArray] = []
+        self.route: FloatArray | None = None
+        """Route poses (N, 3) of the current goal, None without one."""
+        self.subgoals: Any = None
+        """The goal's :class:`navkit.routes.SubgoalTracker` (None without a route)."""
         self.goal_array = np.zeros(3)
+        """The planner's goal at this step: the sub-goal on the route, else the goal."""
         self.active = False
         self._pending_reset = False
         self._t0 = 0.0
@@ -311,12 +330,14 @@ class NavCore:
         self.scan = scan
         self._scan_cache = {}
 
-    def set_goal(self, pose: FloatArray, route: list[FloatArray] | None = None) -> None:
+    def set_goal(self, pose: FloatArray, route: FloatArray | None = None) -> None:
         """A new goal pose (x, y, theta) in the odometry frame [m, m, rad], optionally with a
-        route (waypoint poses ending at or before the goal): the next step starts a new
-        episode (planner and follower reset)."""
+        route to it (poses (N, 3) before the goal; the robot's pose is prepended when the
+        route starts elsewhere): the next step starts a new episode (planner and follower
+        reset)."""
         self.goal = np.asarray(pose, dtype=float).copy()
-        self.route = [np.asarray(p, dtype=float) for p in (route or [])]
+        r = None if route is None else np.asarray(route, dtype=float).reshape(-1, 3)
+        self.route = r if r is not None and len(r) else None
         self.active = True
         self._pending_reset = True
 
@@ -423,6 +444,7 @@ class NavCore:
             bounds=self._bounds,
             path=path,
             robot_index=0,
+            route=None if self.subgoals is None else self.subgoals.route.poses,
         )
 
     # -- control step ----------------------------------------------------------------------
@@ -432,7 +454,8 @@ class NavCore:
         assert self.goal is not None
         st = self.state
         m = self.sensor.max_range
-        pts = np.array([[st.x, st.y], self.goal[:2], *[p[:2] for p in self.route]])
+        route = self.route if self.route is not None else np.zeros((0, 3))
+        pts = np.vstack(([st.x, st.y], self.goal[:2], route[:, :2]))
         lo = pts.min(axis=0) - m
         hi = pts.max(axis=0) + m
         self._bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
@@ -461,6 +484,7 @@ class NavCore:
             family="ros",
             seed=self.config.seed,
         )
+        self.subgoals = self._tracker() if self.route is not None else None
         self.planner.reset(PlannerContext(scenario, self.robot, 0, self.config.seed))
         if self.follower is not None:
             self.follower.reset(self.robot)
@@ -472,13 +496,24 @@ class NavCore:
         self.statuses = {}
         self._pending_reset = False
 
-    def _current_goal(self) -> FloatArray:
-        assert self.goal is not None
+    def _tracker(self) -> Any:
+        """The sub-goal rule on the route from where the robot is (prepended when the route
+        starts elsewhere), without a map: every sub-goal counts as in sight and the route is
+        never re-planned (the node has no map; the route's sender re-plans)."""
+        from navkit.routes import Route, RouteConfig, SubgoalTracker
+
+        assert self.goal is not None and self.route is not None
         st = self.state
-        tol = self.config.route_lookahead
-        while self.route and math.hypot(st.x - self.route[0][0], st.y - self.route[0][1]) <= tol:
-            self.route.pop(0)
-        return self.route[0] if self.route else self.goal
+        poses = np.vstack((self.route, self.goal[None]))
+        if math.hypot(poses[0, 0] - st.x, poses[0, 1] - st.y) > 1e-3:
+            head = math.atan2(poses[0, 1] - st.y, poses[0, 0] - st.x)
+            poses = np.vstack(([st.x, st.y, head], poses))
+        keep = np.concatenate(([True], np.hypot(*np.diff(poses[:, :2], axis=0).T) > 1e-9))
+        poses = poses[keep]
+        if len(poses) < 2:
+            return None
+        cfg = RouteConfig(lookahead=self.config.route_lookahead)
+        return SubgoalTracker(_no_map_grid(), self.goal, cfg, Route(poses), replannable=False)
 
     def ready(self) -> bool:
         """A goal is active and a scan and odometry have arrived."""
@@ -503,9 +538,13 @@ class NavCore:
             age = now - min(self.scan.stamp, self.odom_stamp)
             if age > self.config.scan_timeout:
                 return StepOutput(0.0, st.delta, "brake", info={"stale": age})
-        self.goal_array = self._current_goal()
+        self.goal_array = (
+            self.goal
+            if self.subgoals is None
+            else self.subgoals.subgoal(st.x, st.y, now - self._t0)
+        )
         host = self._host
-        host.goals[0] = self.goal_array
+        host.goals[0] = self.goal  # the follower stops at the goal, not at sub-goals
         host.time = now - self._t0
         n_plans = len(self._plans)
         n_lat = len(self._latencies)

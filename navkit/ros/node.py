@@ -17,6 +17,7 @@ import time
 from dataclasses import fields
 from typing import Any
 
+import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -193,7 +194,7 @@ class NavkitNode(Node):
             self.core.cancel()
             self.get_logger().info("empty route: goal cancelled")
             return
-        self.core.set_goal(poses[-1], poses[:-1])
+        self.core.set_goal(poses[-1], np.array(poses[:-1]).reshape(-1, 3))
         self.get_logger().info(f"route of {len(poses)} poses to {tuple(poses[-1].round(3))}")
 
     def stop_robot(self, why: str) -> None:
