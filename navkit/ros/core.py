@@ -22,11 +22,11 @@ What the observation holds, and how it differs from the simulator's:
   mounting offset to the footprint centre. A scan with other beams (a 270-degree or 360-beam
   laser) is rendered from its own beam angles;
 * ``circles``: the obstacles classical planners and PathRL's safety check read are the laser
-  returns themselves, in the odometry frame, as zero-radius discs (consecutive beams ending
-  in one ``obstacle_cell`` give one). The simulator gives the true shapes of the obstacles
-  within sensor range, including those behind the robot that a 180-degree laser does not
-  see; there is no ``rects`` and no arena wall (the context's scenario has
-  ``walls=False``);
+  returns, in the odometry frame: one disc of ``obstacle_radius`` (default 0) at the centre
+  of each occupied cell of an ``obstacle_cell`` grid (default 5 cm) fixed in that frame.
+  The simulator gives the true shapes of the obstacles within sensor range, including those
+  behind the robot that a 180-degree laser does not see; there is no ``rects`` and no arena
+  wall (the context's scenario has ``walls=False``);
 * ``agents``: empty (no people tracker); PSD's pedestrian map is blank;
 * ``bounds``: a box around the start and the goal of the current goal, widened by
   ``max_range`` (the region OMPL and TEB search);
@@ -98,8 +98,10 @@ class NodeConfig:
     max_range: float = 4.0
     """[m] Returns at or beyond this count as no return (the learned planners' training)."""
     obstacle_cell: float = 0.05
-    """[m] Consecutive laser returns in one cell of this size are merged into one obstacle
-    point (for planners that read ``obs.circles``)."""
+    """[m] Laser returns become obstacles (``obs.circles``) as the occupied cells of a grid of
+    this size fixed in the odometry frame, one disc at each cell's centre."""
+    obstacle_radius: float = 0.0
+    """[m] Radius of those discs (``obstacle_cell / sqrt(2)`` covers the whole cell)."""
     costmap_size: int = 84
     costmap_resolution: float = 0.05
     costmap_rows_behind: int = 21
@@ -128,6 +130,7 @@ class NodeConfig:
         require(self.route_lookahead > 0, "route_lookahead", "must be positive [m]")
         require(self.scan_timeout > 0, "scan_timeout", "must be positive [s]")
         require(self.obstacle_cell > 0, "obstacle_cell", "must be positive [m]")
+        require(self.obstacle_radius >= 0, "obstacle_radius", "must be >= 0 [m]")
         require(self.seed >= 0, "seed", "must be >= 0")
         self.robot_config()
         self.sensor_config()
@@ -399,8 +402,8 @@ class NavCore:
         return out
 
     def obstacle_points(self) -> FloatArray:
-        """The returns as zero-radius discs (M, 3) in the odometry frame, placed with the
-        current pose; consecutive beams ending in the same ``obstacle_cell`` give one point."""
+        """The returns as discs (M, 3) in the odometry frame, placed with the current pose:
+        one at the centre of each occupied ``obstacle_cell``, of ``obstacle_radius``."""
         c = self._scan_cache
         key = (self.state.x, self.state.y, self.state.theta)
         if c.get("circles_pose") == key:
@@ -415,13 +418,16 @@ class NavCore:
         x = s.x + off * co + co * fwd - si * left
         y = s.y + off * si + si * fwd + co * left
         cell = self.config.obstacle_cell
-        kx = np.floor(x / cell)
-        ky = np.floor(y / cell)
-        keep = np.ones(len(x), dtype=bool)
-        keep[1:] = (kx[1:] != kx[:-1]) | (ky[1:] != ky[:-1])
-        out = np.zeros((int(keep.sum()), 3))
-        out[:, 0] = x[keep]
-        out[:, 1] = y[keep]
+        # one point per occupied cell of a grid fixed in the odometry frame, at the cell's
+        # centre: a wall seen again from elsewhere gives the same points (planners that
+        # remember obstacles, TEB and OMPL, keep a bounded set)
+        kx = np.floor(x / cell).astype(np.int64)
+        ky = np.floor(y / cell).astype(np.int64)
+        cells = np.unique((kx << 32) + (ky & 0xFFFFFFFF))
+        out = np.zeros((len(cells), 3))
+        out[:, 0] = ((cells >> 32) + 0.5) * cell
+        out[:, 1] = (((cells & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000 + 0.5) * cell
+        out[:, 2] = self.config.obstacle_radius
         c["circles_pose"] = key
         c["circles"] = out
         return out
