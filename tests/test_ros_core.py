@@ -110,9 +110,9 @@ def test_pathrl_through_the_core_matches_navkit_run():
 
 
 def test_laser_offset_moves_the_returns():
-    # one return 1.0 m straight ahead of a laser mounted 0.1 m ahead of and 0.05 m left of the
-    # footprint centre lands in the cell of (1.1, 0.05)
-    cfg = NodeConfig(laser_x=0.1, laser_y=0.05)
+    # one return 1.0 m straight ahead of a laser mounted 0.12 m ahead of and 0.07 m left of
+    # the footprint centre lands in the cell of (1.12, 0.07)
+    cfg = NodeConfig(laser_x=0.12, laser_y=0.07)
     core = NavCore(cfg)
     n = 181
     r = np.full(n, np.inf)
@@ -120,11 +120,13 @@ def test_laser_offset_moves_the_returns():
     core.set_scan(Scan(r, -math.pi / 2, math.pi / (n - 1), 0.05, 10.0, 0.0))
     img = core.costmap()
     rows, cols = np.nonzero(img == 255)
-    assert list(zip(rows, cols, strict=True)) == [core.renderer.cell_of(1.1, 0.05)]
-    # and the obstacle point is at the same place in the odometry frame
+    assert list(zip(rows, cols, strict=True)) == [core.renderer.cell_of(1.12, 0.07)]
+    # in the odometry frame (robot at (1, 2) facing +y) it is (0.93, 2 + offset + 1.12): the
+    # obstacle point is the centre of its 5 cm cell
     core.set_odom(1.0, 2.0, math.pi / 2, 0.0, 0.0, 0.0)
-    off = core.robot.center_offset
-    np.testing.assert_allclose(core.obstacle_points(), [[1.0 - 0.05, 2.0 + off + 1.1, 0.0]])
+    y = 2.0 + core.robot.center_offset + 1.12
+    np.testing.assert_allclose(core.obstacle_points(), [[0.925, 3.225, 0.0]])
+    assert abs(y - 3.225) < 0.025
 
 
 def test_bad_returns_count_as_no_return():
