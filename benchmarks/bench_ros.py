@@ -9,7 +9,9 @@ For each planner, episodes of navkit's simulator are driven twice on the same sc
   step, from publishing the scan to receiving the command, less that step's planning time:
   ``added`` = the node's message conversion, observation (costmap from the scan), follower,
   the command's publication, and both DDS hops with the executor's dispatch. ``node own`` is
-  the node's part without the transport.
+  the node's part without the transport. The first step of each goal (planner and follower
+  reset, the first plan) and the path message (published after the command) are reported
+  apart.
 
 Without the ``navkit[ros]`` extra only the node's core (observation and follower, no
 messages) is measured and the ROS part is reported as skipped.
@@ -50,7 +52,8 @@ def bare(planner: str, family: str, seeds: range) -> list[float]:
 
 
 def core_only(planner: str, family: str, seeds: range) -> tuple[list[float], list[float]]:
-    """(added per planning step, added per control step) [s] of the ROS-free core."""
+    """(added per planning step, added per control step) [s] of the ROS-free core, the first
+    step of each goal (planner reset) left out."""
     plan_steps: list[float] = []
     all_steps: list[float] = []
     for seed in seeds:
@@ -60,7 +63,7 @@ def core_only(planner: str, family: str, seeds: range) -> tuple[list[float], lis
         core.set_goal(np.array(sc.robots[0].goal))
         a = sim.laser.angles
         wb = sc.robot.wheelbase
-        for _ in range(round(sc.time_limit / sc.robot.dt)):
+        for k in range(round(sc.time_limit / sc.robot.dt)):
             s = sim.robots[0].state
             r = sim.scan(0).astype(np.float32)
             t0 = time.perf_counter()
@@ -70,9 +73,10 @@ def core_only(planner: str, family: str, seeds: range) -> tuple[list[float], lis
             dt = time.perf_counter() - t0
             assert out is not None
             added = dt - out.plan_time
-            all_steps.append(added)
-            if out.plan_time > 0:
-                plan_steps.append(added)
+            if k > 0:
+                all_steps.append(added)
+                if out.plan_time > 0:
+                    plan_steps.append(added)
             rep = sim.step([(out.v, out.delta)])
             if rep.reached[0] or rep.collision[0]:
                 break
@@ -89,6 +93,7 @@ def over_ros(planner: str, family: str, seeds: range, ctx, executor: str) -> dic
         "own": [],
         "plan": [],
         "path": [],
+        "first": [],
     }
     for seed in seeds:
         sc = make_scenario(family, seed)
@@ -105,10 +110,13 @@ def over_ros(planner: str, family: str, seeds: range, ctx, executor: str) -> dic
             nav.destroy_node()
             robot.destroy_node()
         timings = list(nav.timings)[: len(r.latencies)]
-        for lat, (own, plan, path) in zip(r.latencies, timings, strict=True):
+        for k, (lat, (own, plan, path)) in enumerate(zip(r.latencies, timings, strict=True)):
             # in one process the robot's callback runs after the node's, path message included;
             # the node publishes the path after the command, so a robot elsewhere has it by then
             added = lat - plan - path
+            if k == 0:  # a new goal: planner and follower reset, first plan
+                res["first"].append(added)
+                continue
             res["added_all"].append(added)
             res["own"].append(own)
             if path > 0:
@@ -159,6 +167,7 @@ def main() -> None:
                 print(f"  node adds, every step       {_stats(r['added_all'])}")
                 print(f"  node's own work (no DDS)    {_stats(r['own'])}")
                 print(f"  path message, after the cmd {_stats(r['path'])}")
+                print(f"  first step of a goal (reset) {_stats(r['first'])}")
                 if r["added_plan"]:
                     worst = max(worst, float(np.percentile(r["added_plan"], 95)))
     finally:
