@@ -440,11 +440,21 @@ class RoutedRunner(CoreRunner):
         return dataclasses.replace(super()._scenario(key), route=self.route)
 
     def scene_hash(self, scenario: str) -> str:
+        """The scene's own hash where ``route`` is the scene's own setting (the episodes are
+        the same), else that hash combined with ``route``."""
         import hashlib
 
         from navkit.evaluation.manifest import scene_hash
 
+        from navkit.scenarios import resolve_scenario
+
         base = scene_hash(scenario)
+        try:
+            own = resolve_scenario(scenario, 0).route
+        except NavkitError:
+            own = None
+        if own == self.route:
+            return base
         return hashlib.sha256(f"{base}\0route={self.route}".encode()).hexdigest()[:16]
 
 

@@ -371,9 +371,11 @@ def test_route_option_is_part_of_the_scene_identity() -> None:
     from navkit.evaluation.manifest import scene_hash
     from navkit.evaluation.store import RunKey
 
-    hashes = {scene_hash("hall"), RoutedRunner("auto").scene_hash("hall")}
-    hashes.add(RoutedRunner(route="none").scene_hash("hall"))
-    assert len(hashes) == 3
+    # The hall family is routed: --route auto is the same scene, --route none another.
+    assert RoutedRunner(route="auto").scene_hash("hall") == scene_hash("hall")
+    assert RoutedRunner(route="none").scene_hash("hall") != scene_hash("hall")
+    assert RoutedRunner(route="none").scene_hash("static16") == scene_hash("static16")
+    assert RoutedRunner(route="auto").scene_hash("static16") != scene_hash("static16")
     key = RunKey(planner="straight", follower="pure_pursuit", scenario="hall", seed=0, episode=0)
     assert RoutedRunner(route="auto").run(key)[0].outcome == "success"
     assert RoutedRunner(route="none").run(key)[0].outcome == "collision_static"
