@@ -207,3 +207,28 @@ def test_parameters_of_the_wrong_type_are_refused_in_one_line():
         NodeConfig(command_type="ackermann")  # type: ignore[arg-type]
     with pytest.raises(ConfigError, match="wheelbase"):
         NodeConfig(robot_wheelbase=0.0)
+
+
+def test_route_on_a_shipped_map_reaches_the_goal_as_navkit_run():
+    # hall: the simulator's global route handed to the node as a route (a nav_msgs/Path);
+    # without the map the node skips the sight pull-back and re-planning of the sub-goal rule,
+    # so the episode may differ slightly: same outcome, time within 5 %
+    sc = resolve_scenario("hall", 0)
+    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    sim = Simulation(sc, seed=0)
+    tracker = sim.trackers[0]
+    assert tracker is not None and tracker.route is not None
+    core = NavCore(NodeConfig(planner="straight", trigger="scan"))
+    core.set_goal(np.array(sc.robots[0].goal), tracker.route.poses[:-1])
+    outcome, steps = "timeout", 0
+    for _ in range(round(sc.time_limit / sc.robot.dt)):
+        _feed(core, sim)
+        out = core.step(sim.time)
+        assert out is not None and out.status != "error", out
+        rep = sim.step([(out.v, out.delta)])
+        steps += 1
+        if rep.collision[0] or rep.reached[0]:
+            outcome = "success" if rep.reached[0] else "collision_" + rep.collision[0]
+            break
+    assert outcome == m["outcome"] == "success"
+    assert steps * sc.robot.dt == pytest.approx(m["time"], rel=0.05)
