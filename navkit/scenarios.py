@@ -32,6 +32,9 @@ Map families (:data:`MAP_FAMILIES`): the shipped building maps (``navkit/data/ma
 ===================  ============================================================
 
 Together they are 8 static routes and 4 crowded ones, as the paper's Table III.
+``<family>_route<k>`` (e.g. ``office_route1``, ``hall_crowd_route0``) is route ``k`` of a map
+family for every seed (the seed then only varies the pedestrians of a crowd family), for
+tables with one row per route.
 
 Random obstacles: half are placed near the start-goal segment (within 1.2 m of it) so they
 matter, the rest uniformly; none within 0.6 m of the start or goal. Every generated scene is
@@ -595,6 +598,9 @@ def make_scenario(
     """
     if family in MAP_FAMILIES:
         return _map_scenario(family, seed)
+    one = map_route_family(family)
+    if one is not None:
+        return _map_scenario(one[0], seed, one[1])
     if family not in FAMILIES:
         raise ConfigError(
             f"scenario: unknown family {family!r}; known families are "
@@ -613,21 +619,42 @@ def make_scenario(
     raise ConfigError(f"scenario: could not generate {family} for seed {seed}")
 
 
-def _map_scenario(family: str, seed: int) -> Scenario:
-    """A map family's scene: the shipped map, route ``seed % n`` with ``route: auto`` and,
-    for the crowd families, 25-35 social-force pedestrians walking back and forth between
-    two points in sight of each other (the map's walls are boxes to them)."""
+def map_route_family(name: str) -> tuple[str, int] | None:
+    """``"office_route1"`` -> ``("office", 1)``: one route of a map family for every seed (a
+    report's per-route rows); None for any other name. A route index that the family does not
+    have raises :class:`ConfigError`."""
+    family, sep, index = name.rpartition("_route")
+    if not sep or family not in MAP_FAMILIES or not index.isdigit():
+        return None
+    k = int(index)
+    if k >= len(MAP_ROUTES[family]):
+        raise ConfigError(
+            f"scenario {name!r}: {family} has routes 0-{len(MAP_ROUTES[family]) - 1}, not {k}"
+        )
+    return family, k
+
+
+def is_family(name: str) -> bool:
+    """Whether ``name`` is a generated family, a map family or one route of a map family."""
+    return name in FAMILIES or name in MAP_FAMILIES or map_route_family(name) is not None
+
+
+def _map_scenario(family: str, seed: int, route: int | None = None) -> Scenario:
+    """A map family's scene: the shipped map, route ``seed % n`` (or ``route``) with
+    ``route: auto`` and, for the crowd families, 25-35 social-force pedestrians walking back
+    and forth between two points in sight of each other (the map's walls are boxes to them)."""
     name = family.removesuffix("_crowd")
     routes = MAP_ROUTES[family]
-    start, goal = routes[seed % len(routes)]
+    start, goal = routes[seed % len(routes) if route is None else route]
+    label = family if route is None else f"{family}_route{route}"
     sc = scenario_from_dict(
         {
             "map": str(MAPS_DIR / f"{name}.yaml"),
             "robots": [{"start": list(start), "goal": list(goal)}],
             "route": "auto",
             "time_limit": 180.0,
-            "name": f"{family}-{seed}",
-            "family": family,
+            "name": f"{label}-{seed}",
+            "family": label,
             "seed": seed,
         },
         where=f"scenario {family}",
@@ -769,7 +796,7 @@ def resolve_scenario(name_or_path: str, seed: int) -> Scenario:
     variant (``static16@max_speed=0.4``: keys are :class:`~navkit.robot.RobotConfig` fields;
     an unknown key or invalid value raises :class:`ConfigError` naming the known ones)."""
     base, opts = split_variant(name_or_path)
-    if base in FAMILIES or base in MAP_FAMILIES:
+    if is_family(base):
         sc = make_scenario(base, seed)
     elif base.endswith((".yaml", ".yml")) or Path(base).exists():
         sc = load_scenario(base)

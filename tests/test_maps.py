@@ -253,3 +253,17 @@ def test_pedestrians_stay_out_of_map_walls() -> None:
     for p, r in zip(pos, rad, strict=True):
         c = g.cell_of(float(p[0]), float(p[1]))
         assert c is not None and g.distance[c] > r - g.resolution
+
+
+def test_one_route_of_a_map_family() -> None:
+    from navkit.scenarios import MAP_ROUTES, is_family, resolve_scenario
+
+    for seed in range(4):
+        sc = resolve_scenario("office_route1", seed)
+        assert sc.robots[0].start == MAP_ROUTES["office"][1][0]
+        assert sc.family == "office_route1"
+    crowd = [make_scenario("hall_crowd_route0", s) for s in (0, 1)]
+    assert crowd[0].robots == crowd[1].robots and crowd[0].agents != crowd[1].agents
+    assert is_family("warehouse_route2") and not is_family("warehouse_route9x")
+    with pytest.raises(ConfigError, match="hall has routes 0-1, not 5"):
+        make_scenario("hall_route5", 0)
