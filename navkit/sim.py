@@ -525,11 +525,8 @@ def run_episode(
             errors[i] = traceback.format_exc(limit=5)
             sim.active[i] = False
         if sim.route_failed[i] and outcome[i] is None:
+            # A result, not an error: the same scene gives the same outcome every time.
             outcome[i] = Outcome.NO_ROUTE
-            errors[i] = (
-                f"no route from {tuple(round(float(v), 3) for v in scenario.robots[i].start)} "
-                f"to the goal {tuple(round(float(v), 3) for v in sim.goals[i])}"
-            )
             statuses[i][NO_ROUTE_STATUS] = 1
             sim.active[i] = False
     first_routes = [

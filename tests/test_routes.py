@@ -319,7 +319,7 @@ def test_no_route_is_an_outcome_not_a_crash(tmp_path: Path) -> None:
     ep = run_episode(sc, make_planner("straight"), record_scene=False)[0]
     assert ep.outcome is Outcome.NO_ROUTE
     assert ep.plan_statuses == {NO_ROUTE_STATUS: 1}
-    assert ep.error is not None and "no route" in ep.error
+    assert ep.error is None  # a result the harness stores, not an error row it reruns
     assert len(ep.commands) == 0
 
 
