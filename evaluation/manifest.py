@@ -35,7 +35,7 @@ from typing import Any
 
 import numpy as np
 
-from navkit.config import ConfigError
+from navkit.config import ConfigError, NavkitError
 from navkit.scenarios import resolve_scenario, split_variant
 
 _FAMILY_RE = re.compile(r"^[^,\s]+$")
@@ -82,7 +82,24 @@ def scene_hash(name: str) -> str:
             h.update(b"missing\0" + base.encode())
     for k in sorted(opts):
         h.update(f"\0{k}={opts[k]}".encode())
+    for f in _map_files_of(name):  # a map's YAML and image are part of the scene
+        try:
+            h.update(b"\0map\0" + f.read_bytes())
+        except OSError:
+            h.update(b"\0map-missing\0" + str(f).encode())
     return h.hexdigest()[:16]
+
+
+def _map_files_of(name: str) -> list[Path]:
+    """The files of the occupancy-grid map scenario ``name`` uses (none for a scene without a
+    map, or one that does not build: its episodes then fail and are rerun once it does)."""
+    from navkit.maps import map_files
+
+    try:
+        sc = resolve_scenario(name, 0)
+    except (NavkitError, OSError, ValueError, TypeError):
+        return []
+    return map_files(sc.map) if sc.map else []
 
 
 def validate_scenario(name: str, seed: int) -> Any:

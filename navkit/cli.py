@@ -96,8 +96,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # every input and output is checked before the episode runs
     plot = check_output_file(args.plot, "--plot", PLOT_SUFFIXES) if args.plot else None
     gif = check_output_file(args.gif, "--gif", GIF_SUFFIXES) if args.gif else None
-    if plot is not None and gif is not None and plot.resolve() == gif.resolve():
-        raise NavkitError(f"--plot and --gif name the same file {str(plot)!r}")
+    if args.bag:
+        from navkit.ros.bag import check_bag
+
+        bag = check_bag(args.bag)
+    else:
+        bag = None
+    outputs = [p.resolve() for p in (plot, gif, bag) if p is not None]
+    if len(set(outputs)) < len(outputs):
+        raise NavkitError("--plot, --gif and --bag must name different files")
     scenario = resolve_scenario(args.scenario, args.seed)
     planner = make_planner(args.planner)
     fspec = follower_spec_for(planner, args.follower)
@@ -154,6 +161,11 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         animate_episodes(scenario, episodes, gif, every=args.gif_every)
         print(f"animation written to {gif}")
+    if bag is not None:
+        from navkit.ros.bag import record_episode
+
+        record_episode(scenario, episodes, bag)
+        print(f"bag written to {bag}")
     return 0
 
 
@@ -217,6 +229,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=nonnegative_int, default=0, help="scene and planner seed (>= 0)")
     p.add_argument("--plot", help=f"write a picture of the episode ({', '.join(PLOT_SUFFIXES)})")
     p.add_argument("--gif", help="write an animated GIF of the episode (.gif)")
+    p.add_argument(
+        "--bag", help="write the episode as a ROS 2 bag (.mcap; needs the navkit[record] extra)"
+    )
     p.add_argument(
         "--gif-every", type=positive_int, default=2, help="draw every N-th step in the GIF"
     )

@@ -226,3 +226,26 @@ def test_outputs_describe_exactly_this_run(
     rows = list(csv.DictReader((tmp_path / "table.csv").open()))
     assert [(r["planner"], r["n"]) for r in rows] == [("straight", "2")]
     assert "table_pairwise" not in capsys.readouterr().out
+
+
+def test_a_map_scene_is_identified_by_its_map_files(tmp_path):
+    """Editing a map's image (or YAML) changes the scene's identity, as a scene file's
+    bytes do."""
+    import shutil
+
+    from navkit.evaluation.manifest import scene_hash
+    from navkit.maps import map_files
+    from navkit.scenarios import make_scenario, save_scenario
+
+    sc = make_scenario("office", 0)
+    assert sc.map
+    files = map_files(sc.map)
+    for f in files:
+        shutil.copy(f, tmp_path / f.name)
+    scene = tmp_path / "scene.yaml"
+    save_scenario(sc.__class__(**{**sc.__dict__, "map": str(tmp_path / files[0].name)}), scene)
+    before = scene_hash(str(scene))
+    assert scene_hash(str(scene)) == before  # stable
+    yaml_file = tmp_path / files[0].name
+    yaml_file.write_text(yaml_file.read_text() + "# edited\n")  # same map, other bytes
+    assert scene_hash(str(scene)) != before
