@@ -229,11 +229,12 @@ def test_outputs_describe_exactly_this_run(
 
 
 def test_a_map_scene_is_identified_by_its_map_files(tmp_path):
-    """Editing a map's image (or YAML) changes the scene's identity, as a scene file's
+    """Editing a map file (here its YAML) changes the scene's identity, as a scene file's
     bytes do."""
     import shutil
 
     from navkit.evaluation.manifest import scene_hash
+
     from navkit.maps import map_files
     from navkit.scenarios import make_scenario, save_scenario
 
