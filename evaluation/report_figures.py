@@ -22,6 +22,7 @@ CAUSES = {
     "timeout": "timeout",
     "planner_error": "planner failure",
     "invalid_command": "planner failure",
+    "no_route": "no global route",
     ERROR_OUTCOME: "planner failure",
 }
 
