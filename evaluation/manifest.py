@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from navkit.config import ConfigError, NavkitError
-from navkit.scenarios import resolve_scenario, split_variant
+from navkit.scenarios import FAMILIES, resolve_scenario, split_variant
 
 _FAMILY_RE = re.compile(r"^[^,\s]+$")
 """A family, a YAML path or a variant: anything without commas or whitespace."""
@@ -54,8 +54,6 @@ class ManifestEntry:
 def scene_source(name: str) -> Path | None:
     """The YAML file behind scenario ``name`` (variant options ignored), or None for a
     generated family or a name that is neither (a test runner's own scene)."""
-    from navkit.scenarios import FAMILIES
-
     base, _ = split_variant(name)
     if base in FAMILIES:
         return None
@@ -95,6 +93,8 @@ def _map_files_of(name: str) -> list[Path]:
     map, or one that does not build: its episodes then fail and are rerun once it does)."""
     from navkit.maps import map_files
 
+    if split_variant(name)[0] in FAMILIES:  # generated on the open arena, never on a map
+        return []
     try:
         sc = resolve_scenario(name, 0)
     except (NavkitError, OSError, ValueError, TypeError):

@@ -16,6 +16,8 @@ per-geometry object overhead (microseconds per call) is larger than the whole qu
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -172,3 +174,37 @@ def points_in_free_space(
     if len(rects):
         ok &= (point_rect_distance(points, rects) > margin).all(axis=1)
     return ok
+
+
+def mark_near_obstacles(
+    mask: NDArray[np.bool_], cell: float, circles: FloatArray, rects: FloatArray, margin: float
+) -> None:
+    """Set, in place, the cells of the grid ``mask`` ``(nx, ny)`` (cells of side ``cell`` [m],
+    cell ``(i, j)`` centred at ``((i + 0.5) cell, (j + 0.5) cell)``) whose centre lies within
+    ``margin`` [m] of a disc ``(M, 3)`` or an oriented box ``(K, 5)``.
+
+    Only a window around each obstacle is tested (cells farther than its reach in the max norm
+    are clear of it for certain), with the same elementwise formulas as a full-grid test, so
+    the result is identical and 20-40x cheaper. Used for the scene generator's corridor check
+    and the global planner's solid grid.
+    """
+    nx, ny = mask.shape
+    xs = (np.arange(nx) + 0.5) * cell
+    ys = (np.arange(ny) + 0.5) * cell
+
+    def window(cx: float, cy: float, reach: float) -> tuple[slice, slice]:
+        i0 = max(int((cx - reach) / cell) - 1, 0)
+        i1 = min(int((cx + reach) / cell) + 2, nx)
+        j0 = max(int((cy - reach) / cell) - 1, 0)
+        j1 = min(int((cy + reach) / cell) + 2, ny)
+        return slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
+
+    for cx, cy, r in np.asarray(circles, dtype=float).reshape(-1, 3):
+        si, sj = window(cx, cy, r + margin)
+        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
+        mask[si, sj] |= np.hypot(gx - cx, gy - cy) <= r + margin
+    for rect in np.asarray(rects, dtype=float).reshape(-1, 5):
+        si, sj = window(rect[0], rect[1], 0.5 * math.hypot(rect[2], rect[3]) + margin)
+        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
+        pts = np.column_stack((gx.ravel(), gy.ravel()))
+        mask[si, sj] |= (point_rect_distance(pts, rect[None]) <= margin).reshape(gx.shape)

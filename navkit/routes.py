@@ -211,7 +211,7 @@ def solid_grid(
     empty grid of ``resolution`` over the arena), with the scene's circles and boxes
     rasterised on top (a cell is solid when its centre lies within half a cell diagonal of
     the obstacle, so every cell the obstacle touches is)."""
-    from navkit.geometry import point_rect_distance
+    from navkit.geometry import mark_near_obstacles
 
     if grid is not None:
         solid = grid.solid.astype(bool)
@@ -220,27 +220,7 @@ def solid_grid(
         h = resolution
         w, ht = scenario.arena
         solid = np.zeros((math.ceil(w / h), math.ceil(ht / h)), dtype=bool)
-    nx, ny = solid.shape
-    pad = h / math.sqrt(2.0)
-    xs = (np.arange(nx) + 0.5) * h
-    ys = (np.arange(ny) + 0.5) * h
-
-    def window(cx: float, cy: float, reach: float) -> tuple[slice, slice]:
-        i0 = max(int((cx - reach) / h) - 1, 0)
-        i1 = min(int((cx + reach) / h) + 2, nx)
-        j0 = max(int((cy - reach) / h) - 1, 0)
-        j1 = min(int((cy + reach) / h) + 2, ny)
-        return slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
-
-    for cx, cy, r in scenario.circles_array:
-        si, sj = window(cx, cy, r + pad)
-        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
-        solid[si, sj] |= np.hypot(gx - cx, gy - cy) <= r + pad
-    for rect in scenario.rects_array:
-        si, sj = window(rect[0], rect[1], 0.5 * math.hypot(rect[2], rect[3]) + pad)
-        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
-        pts = np.column_stack((gx.ravel(), gy.ravel()))
-        solid[si, sj] |= (point_rect_distance(pts, rect[None]) <= pad).reshape(gx.shape)
+    mark_near_obstacles(solid, h, scenario.circles_array, scenario.rects_array, h / math.sqrt(2.0))
     return solid, h
 
 

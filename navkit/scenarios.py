@@ -53,7 +53,13 @@ import numpy as np
 
 from navkit.agents import AgentSpec
 from navkit.config import ConfigError, from_mapping, require, to_mapping
-from navkit.geometry import box_collides, point_circle_distance, point_rect_distance, wrap_angle
+from navkit.geometry import (
+    box_collides,
+    mark_near_obstacles,
+    point_circle_distance,
+    point_rect_distance,
+    wrap_angle,
+)
 from navkit.robot import RobotConfig, footprint_box
 from navkit.routes import ROUTE_MODES, RouteConfig
 
@@ -484,27 +490,9 @@ def corridor_exists(scenario: Scenario, start: Pose, goal: Pose, resolution: flo
     xs = (np.arange(nx) + 0.5) * resolution
     ys = (np.arange(ny) + 0.5) * resolution
     infl = 0.5 * scenario.robot.width + 0.05
-    free = np.ones((nx, ny), dtype=bool)
-
-    def window(cx: float, cy: float, reach: float) -> tuple[slice, slice]:
-        # Cells farther than ``reach`` (in the max norm) from an obstacle's centre are free
-        # of it for certain; only the window around it is tested, with the same elementwise
-        # formulas as a full-grid test, so the grid is identical (and 20-40x cheaper).
-        i0 = max(int((cx - reach) / resolution) - 1, 0)
-        i1 = min(int((cx + reach) / resolution) + 2, nx)
-        j0 = max(int((cy - reach) / resolution) - 1, 0)
-        j1 = min(int((cy + reach) / resolution) + 2, ny)
-        return slice(i0, max(i0, i1)), slice(j0, max(j0, j1))
-
-    for cx, cy, cr in scenario.circles_array:
-        si, sj = window(cx, cy, cr + infl)
-        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
-        free[si, sj] &= np.hypot(gx - cx, gy - cy) > cr + infl
-    for rect in scenario.rects_array:
-        si, sj = window(rect[0], rect[1], 0.5 * math.hypot(rect[2], rect[3]) + infl)
-        gx, gy = np.meshgrid(xs[si], ys[sj], indexing="ij")
-        pts = np.stack((gx.ravel(), gy.ravel()), axis=1)
-        free[si, sj] &= (point_rect_distance(pts, rect[None]) > infl).reshape(gx.shape)
+    near = np.zeros((nx, ny), dtype=bool)
+    mark_near_obstacles(near, resolution, scenario.circles_array, scenario.rects_array, infl)
+    free = ~near
     if scenario.walls:
         free &= (xs[:, None] > infl) & (ys[None, :] > infl)
         free &= (xs[:, None] < w - infl) & (ys[None, :] < h - infl)

@@ -274,25 +274,26 @@ class Simulation:
             boxes = self._other_robot_boxes(i)
             if len(boxes):
                 rects = np.concatenate((rects, boxes))
-        if w.grid is not None:
-            # The map kernel sees the map's cells and its edge (the arena's walls); the
+        grid = w.grid
+        if grid is not None and not (len(circles) or len(rects)):
+            ranges = np.full(len(self.laser.angles), self.sensor.max_range)
+        else:
+            # On a map the map kernel sees its cells and its edge (the arena's walls); the
             # analytic kernel only runs for what lies on top of the map.
-            if len(circles) or len(rects):
-                ranges = laser_scan(
-                    x,
-                    y,
-                    th,
-                    self.laser.angles,
-                    circles,
-                    rects,
-                    w.width,
-                    w.height,
-                    False,
-                    self.sensor.max_range,
-                )
-            else:
-                ranges = np.full(len(self.laser.angles), self.sensor.max_range)
-            w.grid.scan_into(
+            ranges = laser_scan(
+                x,
+                y,
+                th,
+                self.laser.angles,
+                circles,
+                rects,
+                w.width,
+                w.height,
+                w.walls and grid is None,
+                self.sensor.max_range,
+            )
+        if grid is not None:
+            grid.scan_into(
                 ranges,
                 x,
                 y,
@@ -301,19 +302,7 @@ class Simulation:
                 self.laser.sin_angles,
                 self.sensor.max_range,
             )
-            return ranges
-        return laser_scan(
-            x,
-            y,
-            th,
-            self.laser.angles,
-            circles,
-            rects,
-            w.width,
-            w.height,
-            w.walls,
-            self.sensor.max_range,
-        )
+        return ranges
 
     def goal_for(self, i: int) -> FloatArray:
         """The goal robot ``i``'s planner is given: its sub-goal on the route in a routed
