@@ -81,6 +81,50 @@ def test_straight_over_ros_equals_navkit_run(context):
     assert r.length == pytest.approx(m["length"], abs=1e-6)
 
 
+def test_lockstep_sends_again_when_the_first_goal_and_scan_are_lost(context):
+    # a node still being discovered drops what reaches it first; the episode must still be
+    # the one navkit run drives, with no extra command shifting the steps
+    from navkit.ros.node import NavkitNode, make_executor
+    from navkit.ros.sim_bridge import SimRobotNode, drive_lockstep
+
+    sc = resolve_scenario("static4", 0)
+    nav = NavkitNode({"planner": "straight", "trigger": "scan", "seed": 0}, context=context)
+    dropped = {"goal": 0, "scan": 0}
+    on_goal, on_scan = nav._on_goal, nav._on_scan
+
+    def lossy(kind, callback):
+        def receive(msg):
+            if dropped[kind] == 0:
+                dropped[kind] += 1
+                return
+            callback(msg)
+
+        return receive
+
+    # the subscriptions hold the bound methods: swap them in the subscription objects
+    for sub in nav.subscriptions:
+        if sub.callback == on_goal:
+            sub.callback = lossy("goal", on_goal)
+        elif sub.callback == on_scan:
+            sub.callback = lossy("scan", on_scan)
+    robot = SimRobotNode(sc, 0, "twist", context=context)
+    ex = make_executor(context)
+    ex.add_node(nav)
+    ex.add_node(robot)
+    try:
+        r = drive_lockstep(ex, robot, wait=10.0)
+    finally:
+        ex.shutdown()
+        nav.core.close()
+        nav.destroy_node()
+        robot.destroy_node()
+    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    assert dropped == {"goal": 1, "scan": 1}
+    assert r.outcome == m["outcome"] == "success"
+    assert r.steps == round(m["time"] / sc.robot.dt)
+    assert r.length == pytest.approx(m["length"], abs=1e-6)
+
+
 def test_pathrl_over_ros_matches_navkit_run(context):
     r, m = _episode(context, "pathrl", "static16", 1, "steering")
     assert r.outcome == m["outcome"] == "success"
@@ -225,11 +269,13 @@ def test_navkit_ros_process_drives_the_robot_and_stops_on_sigterm(context):
         while (
             robot.scan_pub.get_subscription_count() == 0
             or robot.goal_pub.get_subscription_count() == 0
+            or robot.cmd_sub.get_publisher_count() == 0
         ):
             assert proc.poll() is None, proc.communicate()[0]
             assert time.monotonic() < deadline, "the node was not discovered"
             ex.spin_once(timeout_sec=0.1)
-        r = drive_lockstep(ex, robot, wait=10.0)
+        # a fresh process may compile its kernels on the first scan: a generous first wait
+        r = drive_lockstep(ex, robot, wait=30.0)
     finally:
         ex.shutdown()
         robot.destroy_node()

@@ -44,9 +44,11 @@ class SimRobotNode(Node):
         self.odom_pub = self.create_publisher(convert.Odometry, "odom", qos_profile_sensor_data)
         self.goal_pub = self.create_publisher(PoseStamped, "goal_pose", reliable)
         if command_type == "twist":
-            self.create_subscription(Twist, "cmd_vel", self._on_cmd, reliable)
+            self.cmd_sub = self.create_subscription(Twist, "cmd_vel", self._on_cmd, reliable)
         else:
-            self.create_subscription(TwistStamped, "cmd_ackermann", self._on_cmd, reliable)
+            self.cmd_sub = self.create_subscription(
+                TwistStamped, "cmd_ackermann", self._on_cmd, reliable
+            )
         self.commands: list[tuple[float, float]] = []
         self.receive_times: list[float] = []
 
@@ -77,6 +79,11 @@ class SimRobotNode(Node):
         return t
 
 
+FIRST_COMMAND_RESEND = 1.0
+"""Wait [s] for the first command before :func:`drive_lockstep` sends the goal and the first
+scan again (a node that is still being discovered can drop them)."""
+
+
 @dataclass
 class LockstepResult:
     """Outcome of :func:`drive_lockstep`: ``success``, ``collision_<kind>`` or ``timeout``."""
@@ -102,21 +109,40 @@ def drive_lockstep(
     dt = sc.robot.dt
     limit = round(sc.time_limit / dt) if max_steps is None else max_steps
     robot.publish_goal()
-    # let the goal arrive before the first scan (reliable, so it does arrive)
+    # let the goal arrive before the first scan
     deadline = time.monotonic() + 0.2
     while time.monotonic() < deadline:
         executor.spin_once(timeout_sec=0.01)
     outcome, length, steps = "timeout", 0.0, 0
     lat = []
-    for _ in range(limit):
+    for step in range(limit):
         n = len(robot.commands)
         t_pub = robot.publish_sensors()
         deadline = time.monotonic() + wait
+        resend_at = time.monotonic() + FIRST_COMMAND_RESEND
+        resent = False
         while len(robot.commands) == n:
-            if time.monotonic() > deadline:
+            now = time.monotonic()
+            if now > deadline:
                 raise TimeoutError(f"no command within {wait} s at t = {sim.time:.2f} s")
+            if step == 0 and now > resend_at:
+                # Discovery is matched on the publisher's side before the subscriber's, so
+                # the first goal or scan of a freshly started node can be dropped: send both
+                # again (the robot has not moved, so the node sees the same scene).
+                robot.publish_goal()
+                t_pub = robot.publish_sensors()
+                resend_at = now + FIRST_COMMAND_RESEND
+                resent = True
             executor.spin_once(timeout_sec=0.05)
-        lat.append(robot.receive_times[n] - t_pub)
+        if resent:
+            # answers to the repeated first scan belong to step 0 as well: drop them
+            settle = time.monotonic() + FIRST_COMMAND_RESEND
+            while time.monotonic() < settle:
+                executor.spin_once(timeout_sec=0.05)
+            del robot.commands[n + 1 :]
+            del robot.receive_times[n + 1 :]
+        else:
+            lat.append(robot.receive_times[n] - t_pub)
         v, delta = robot.commands[n]
         rep = sim.step([(v, delta)])
         s1 = sim.robots[0].state
