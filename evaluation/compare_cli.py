@@ -75,6 +75,7 @@ from navkit.evaluation.tables import (
 
 from navkit.config import ConfigError, NavkitError
 from navkit.io import OutputPathError, check_output_dir
+from navkit.seeds import seed_range
 
 DEFAULT_SCENARIOS = "static16,static24,dyn4x4,ped6,agents8"
 RAY_MODULE = "navkit.evaluation.ray_executor"
@@ -510,6 +511,7 @@ def run_compare(args: argparse.Namespace, runner: EpisodeRunner | None = None) -
 
 def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
     """Add ``compare`` to ``navkit``'s sub-command parsers."""
+    test = seed_range("test")
     p: argparse.ArgumentParser = subparsers.add_parser(
         "compare",
         help="compare planners on the same episodes; print the paper's table",
@@ -525,7 +527,12 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         default=DEFAULT_SCENARIOS,
         help=f"comma-separated scenario families or YAML files (default {DEFAULT_SCENARIOS})",
     )
-    p.add_argument("--episodes", type=int, default=100, help="episodes per scenario (100)")
+    p.add_argument(
+        "--episodes",
+        type=int,
+        default=100,
+        help=f"episodes per scenario (100, at most {len(test)}: the test seeds)",
+    )
     p.add_argument(
         "--follower",
         default=None,
@@ -544,7 +551,13 @@ def add_compare_parser(subparsers: Any) -> argparse.ArgumentParser:
         default="runs/compare",
         help="results folder (default runs/compare); reused to resume",
     )
-    p.add_argument("--seed", type=int, default=0, help="base seed of the manifest (0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="base seed of the manifest (0): fixes the order in which each family's test seeds "
+        f"({test.start}-{test.stop - 1}) are drawn",
+    )
     p.add_argument(
         "--reference",
         default=None,

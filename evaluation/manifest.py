@@ -4,13 +4,17 @@ A comparison is *paired*: all planners run exactly the same episodes. The manife
 function of ``(scenarios, episodes, base seed)``; it never depends on the planners, the
 number of workers, the machine or the Python hash seed.
 
-Episode seeds come from :class:`numpy.random.SeedSequence` with entropy ``base_seed`` and
-spawn key ``(crc32(family), episode_index)``, so
+Episode seeds are test seeds of the seed plan (:func:`navkit.seeds.seed_range`, 0-4 999): each
+family's test range is shuffled by a permutation drawn from a
+:class:`numpy.random.SeedSequence` with entropy ``base_seed`` and spawn key
+``(crc32(family),)``, and episode ``i`` takes the ``i``-th seed of the shuffle, so
 
+* no comparison episode is a training or validation scene;
+* the seeds of a family's episodes are distinct (at most the test range's 5 000 episodes);
 * the seed of episode ``i`` of a family does not depend on ``--episodes`` or on which other
   families are listed: ``--episodes 100`` is a prefix of ``--episodes 1000``, and a store
   from the quick run is reused by the long one;
-* different families get unrelated seed streams (they are not the same layout with more
+* different families get unrelated seed orders (they are not the same layout with more
   obstacles).
 
 Scene identity (:func:`scene_hash`): what a stored episode's scene is made of. A YAML file is
@@ -36,7 +40,8 @@ from typing import Any
 import numpy as np
 
 from navkit.config import ConfigError, NavkitError
-from navkit.scenarios import FAMILIES, resolve_scenario, split_variant
+from navkit.scenarios import FAMILIES, is_family, resolve_scenario, split_variant
+from navkit.seeds import seed_range
 
 _FAMILY_RE = re.compile(r"^[^,\s]+$")
 """A family, a YAML path or a variant: anything without commas or whitespace."""
@@ -120,15 +125,36 @@ def validate_scenario(name: str, seed: int) -> Any:
     return sc
 
 
-def episode_seed(base_seed: int, family: str, episode: int) -> int:
-    """The seed of episode ``episode`` of ``family`` (a 31-bit non-negative int).
+def episode_seed_range(family: str) -> range:
+    """The test range of the seed plan that ``family``'s episodes draw from (a name that is
+    neither a family nor a YAML file, e.g. a test runner's own scene, takes the shared plan)."""
+    base, _ = split_variant(family)
+    known = is_family(base) or scene_source(family) is not None
+    return seed_range("test", base if known else None)
+
+
+def family_seeds(base_seed: int, family: str, episodes: int) -> list[int]:
+    """The seeds of episodes ``0 .. episodes - 1`` of ``family``: the first ``episodes`` of a
+    shuffle of its test range fixed by ``(base_seed, family)``.
 
     Variants share their base family's seeds (``static16@max_speed=0.4`` episode i is the
-    scene of ``static16`` episode i), so a sweep over variants is paired too."""
+    scene of ``static16`` episode i), so a sweep over variants is paired too. More episodes
+    than test seeds raises :class:`ConfigError`."""
+    test = episode_seed_range(family)
+    if episodes > len(test):
+        raise ConfigError(
+            f"episodes: at most {len(test)} per scenario (the test seeds "
+            f"{test.start}-{test.stop - 1}), got {episodes}"
+        )
     base, _ = split_variant(family)
-    key = (zlib.crc32(base.encode()), episode)
-    ss = np.random.SeedSequence(entropy=base_seed, spawn_key=key)
-    return int(ss.generate_state(1, dtype=np.uint32)[0] >> 1)
+    ss = np.random.SeedSequence(entropy=base_seed, spawn_key=(zlib.crc32(base.encode()),))
+    order = np.random.default_rng(ss).permutation(len(test))
+    return [test[int(k)] for k in order[:episodes]]
+
+
+def episode_seed(base_seed: int, family: str, episode: int) -> int:
+    """The seed of episode ``episode`` of ``family`` (see :func:`family_seeds`)."""
+    return family_seeds(base_seed, family, episode + 1)[episode]
 
 
 @dataclass(frozen=True)
@@ -156,8 +182,8 @@ def build_manifest(scenarios: Sequence[str], episodes: int, seed: int = 0) -> Ma
     """Build the manifest for ``scenarios`` x ``episodes`` from base seed ``seed``.
 
     Raises :class:`ConfigError` for an empty or duplicated scenario list, a malformed family
-    name, ``episodes < 1`` or a negative seed (whether a family *exists* is the scenario
-    registry's business, checked by the CLI).
+    name, ``episodes < 1`` or more than the test seeds, a negative seed (whether a family
+    *exists* is the scenario registry's business, checked by the CLI).
     """
     fams = tuple(scenarios)
     if not fams:
@@ -172,7 +198,6 @@ def build_manifest(scenarios: Sequence[str], episodes: int, seed: int = 0) -> Ma
         raise ConfigError(f"episodes: must be an integer >= 1, got {episodes!r}")
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"seed: must be an integer >= 0, got {seed!r}")
-    entries = tuple(
-        ManifestEntry(f, i, episode_seed(seed, f, i)) for i in range(episodes) for f in fams
-    )
+    seeds = {f: family_seeds(seed, f, episodes) for f in fams}
+    entries = tuple(ManifestEntry(f, i, seeds[f][i]) for i in range(episodes) for f in fams)
     return Manifest(fams, episodes, seed, entries)

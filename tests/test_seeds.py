@@ -111,3 +111,46 @@ def test_bad_input_is_one_clear_error() -> None:
         split_of(True)
     # a YAML scenario file takes the shared plan
     assert seed_range("test", "scenes/corridor.yaml") == seed_range("test")
+
+
+# -- navkit compare / make reports: the manifest draws test seeds -----------------------------
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    base_seed=st.integers(0, 2**63),
+    families=st.lists(st.sampled_from(NAMES), min_size=1, max_size=3, unique=True),
+    episodes=st.integers(1, 120),
+)
+def test_manifest_seeds_are_distinct_test_seeds(
+    base_seed: int, families: list[str], episodes: int
+) -> None:
+    from navkit.evaluation.manifest import build_manifest, episode_seed
+
+    m = build_manifest(families, episodes, base_seed)
+    for f in families:
+        seeds = [e.seed for e in m if e.scenario == f]
+        assert len(seeds) == len(set(seeds)) == episodes
+        assert all(split_of(s, f) == "test" for s in seeds)
+        assert episode_seed(base_seed, f, episodes - 1) == seeds[-1]
+
+
+def test_manifest_covers_the_whole_test_range_and_no_more() -> None:
+    from navkit.evaluation.manifest import build_manifest
+
+    from navkit.config import ConfigError
+
+    test = seed_range("test", "static16")
+    m = build_manifest(["static16"], len(test), seed=5)
+    assert sorted(e.seed for e in m) == list(test)
+    with pytest.raises(ConfigError, match=f"at most {len(test)} per scenario"):
+        build_manifest(["static16"], len(test) + 1, seed=5)
+
+
+def test_manifest_variants_share_their_base_family_seeds() -> None:
+    from navkit.evaluation.manifest import build_manifest
+
+    m = build_manifest(["static16", "static16@max_speed=0.4", "static24"], 30, seed=2)
+    by = {f: [e.seed for e in m if e.scenario == f] for f in m.scenarios}
+    assert by["static16"] == by["static16@max_speed=0.4"]
+    assert by["static16"] != by["static24"]  # unrelated orders per family
