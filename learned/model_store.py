@@ -487,5 +487,3 @@ def load_model(ck: Checkpoint, custom_objects: dict[str, Any] | None = None) -> 
         if hasattr(model, buf):
             setattr(model, buf, None)
     return model
-
-
