@@ -32,48 +32,42 @@ option's control steps (applied front-wheel angle [rad]), a documented smoothnes
 aimed at the delta-theta metric, whose jumps happen mostly where one path hands over to the
 next.
 
-Scenarios: each reset draws a family (``families``/``weights``, changed by the curriculum via
-:meth:`PathRLEnv.set_stage`) and a scenario seed ``seed_base + U[0, 10^7)`` from the env's
-RNG; seeds below ``seed_base`` (default 10 000) are never used for training and are the
-held-out evaluation seeds. ``reset(options={"family": f, "scenario_seed": s})`` pins both.
-In multi-robot families (``agents8``) the policy drives robot 0; the other robots follow the
-straight line to their goals with pure pursuit (non-reactive peers: full self-play, all
-robots driven by the learner, is not implemented).
+Scenes, reset options (``{"family": f, "scene_seed": s}``), peers, frame history and the
+step result come from :class:`navkit.learned.env_base.LearningEnv`: training scenes use the
+seed plan's ``train`` seeds. In multi-robot families (``agents8``) the policy drives robot 0;
+the other robots follow the straight line to their goals with the follower (non-reactive
+peers: full self-play, all robots driven by the learner, is not implemented).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
 import numpy as np
 from navkit.learned import bezier
+from navkit.learned.env_base import N_FRAMES, FrameStack, LearningEnv, SceneConfig
 
-from navkit.config import ConfigError, NavkitError, from_mapping, require
+from navkit.config import NavkitError, from_mapping, require
 from navkit.paths import TrackedPath
 from navkit.planning import PATH_EXTENSIONS, PathPlan
 from navkit.registry import make_follower
 from navkit.robot import RobotConfig
-from navkit.scenarios import FAMILIES, Scenario, make_scenario
-from navkit.sensing import SensorConfig, relative_goal
-from navkit.sim import Simulation
+from navkit.seeds import seed_range
+from navkit.sensing import SensorConfig
 
 ENV_ID = "navkit/PathRL-v0"
-N_FRAMES = 3
 GOAL_DIM = 3
+REWARD_TERMS = ("r_goal", "r_safe", "r_curvature", "r_straight", "r_progress", "r_steer_change")
+"""The reward terms in ``info``, in summation order."""
 
 
 @dataclass(frozen=True)
-class PathRLEnvConfig:
-    """Options of :class:`PathRLEnv` (units in the docs)."""
+class PathRLEnvConfig(SceneConfig):
+    """Options of :class:`PathRLEnv` (units in the docs; scene fields: :class:`SceneConfig`)."""
 
-    families: tuple[str, ...] = ("static16",)
-    """Scenario families sampled at reset."""
-    weights: tuple[float, ...] = ()
-    """Sampling weights of ``families`` (empty: uniform)."""
     speed: float = 0.6
     """Fixed path-following speed [m/s]."""
     frames: Literal["path", "sensor"] = "path"
@@ -117,21 +111,20 @@ class PathRLEnvConfig:
     steer_change_penalty: float = 0.0
     """Weight [1/rad] of the applied front-wheel angle's change summed over the option's
     control steps (the delta-theta metric's numerator, path switches included); 0: off."""
-    goal_scale: float = 5.0
-    """Relative goal x, y are divided by this [m] in the observation."""
     max_control_steps: int = 40
     """Cap on control steps per option (a 0.4 m path takes about 7 at 0.6 m/s)."""
     seed_base: int = 10_000
-    """Training scenario seeds are ``>= seed_base``; lower seeds are held out."""
+    """First training scene seed, recorded in model metadata: the start of the seed plan's
+    ``train`` range (:mod:`navkit.seeds`); another value is refused."""
 
     def __post_init__(self) -> None:
-        for f in self.families:
-            require(f in FAMILIES, "families", f"unknown family {f!r}; known: {sorted(FAMILIES)}")
-        require(len(self.families) > 0, "families", "must name at least one family")
+        super().__post_init__()
+        train = seed_range("train")
         require(
-            not self.weights or len(self.weights) == len(self.families),
-            "weights",
-            "must have one weight per family",
+            self.seed_base == train.start,
+            "seed_base",
+            f"training scenes use the seed plan's train seeds from {train.start}, got "
+            f"{self.seed_base}",
         )
         require(self.speed > 0, "speed", f"must be positive, got {self.speed}")
         require(self.h_max > 0, "h_max", "must be positive")
@@ -159,7 +152,6 @@ class PathRLEnvConfig:
             make_follower(self.follower)
         except NavkitError as e:
             require(False, "follower", str(e))
-        require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.max_control_steps >= 1, "max_control_steps", "must be >= 1")
         require(self.progress_reward >= 0, "progress_reward", "must be >= 0")
         require(self.steer_change_penalty >= 0, "steer_change_penalty", "must be >= 0")
@@ -219,119 +211,50 @@ def encode_goal(rel: np.ndarray, goal_scale: float) -> np.ndarray:
     return np.clip(out, -10.0, 10.0)
 
 
-class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
+class PathRLEnv(LearningEnv):
     """Gymnasium environment of PathRL (see the module docstring)."""
 
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012
+    reward_terms: ClassVar[tuple[str, ...]] = REWARD_TERMS
 
     def __init__(
         self,
         config: PathRLEnvConfig | dict[str, Any] | None = None,
         sensor: SensorConfig | None = None,
     ) -> None:
-        super().__init__()
         if config is None:
             config = PathRLEnvConfig()
         elif isinstance(config, dict):
             config = from_mapping(PathRLEnvConfig, config, "env")
+        super().__init__(config, sensor)
         self.config: PathRLEnvConfig = config
-        self.sensor = sensor or SensorConfig()
-        self.observation_space = observation_space(self.sensor, config)  # type: ignore[assignment]
+        self.observation_space = observation_space(self.sensor, config)
         self.action_space = action_space()
-        self._families = config.families
-        self._probs = self._normalise(config.families, config.weights)
-        self.sim: Simulation | None = None
-        self.scenario: Scenario | None = None
-        self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
-        self._peer_paths: list[TrackedPath | None] = []
+        self._frames = FrameStack(self.sensor.costmap_size, config.goal_dim)
         self.follower = make_follower(config.follower)
-        self._peer_follower = make_follower(config.follower)
         self.last_plan: PathPlan | None = None
 
-    @staticmethod
-    def _normalise(families: tuple[str, ...], weights: tuple[float, ...]) -> np.ndarray:
-        w = np.asarray(weights if weights else [1.0] * len(families), dtype=float)
-        if w.shape != (len(families),) or (w < 0).any() or w.sum() <= 0:
-            raise ConfigError(f"weights: {list(weights)} do not fit families {list(families)}")
-        return w / w.sum()
+    def _peer_follower_spec(self) -> str:
+        return self.config.follower
 
-    def set_stage(
-        self, families: tuple[str, ...] | list[str], weights: tuple[float, ...] | list[float] = ()
-    ) -> None:
-        """Curriculum hook: sample future episodes from ``families`` (next reset on)."""
-        fams = tuple(families)
-        for f in fams:
-            if f not in FAMILIES:
-                raise ConfigError(f"families: unknown family {f!r}; known: {sorted(FAMILIES)}")
-        self._probs = self._normalise(fams, tuple(weights))
-        self._families = fams
-
-    # -- frames --------------------------------------------------------------------------
     def _frame(self) -> tuple[np.ndarray, np.ndarray]:
-        sim = self.sim
-        assert sim is not None
-        st = sim.robots[0].state
-        cm = sim.costmap_renderer.render(sim.scan(0))
-        rel = relative_goal(st.x, st.y, st.theta, sim.goals[0])
-        return cm, self.config.frame_vector(rel, st.delta, sim.scenario.robot)
+        cm, rel, st = self._sensor_frame()
+        assert self.scenario is not None
+        return cm, self.config.frame_vector(rel, st.delta, self.scenario.robot)
 
-    def _obs(self) -> dict[str, np.ndarray]:
-        cms, gs = zip(*self._frames, strict=True)
-        return {"costmap": np.stack(cms), "goal": np.concatenate(gs).astype(np.float32)}
+    def _observe(self) -> dict[str, np.ndarray]:
+        return self._frames.observation()
 
-    # -- gymnasium API -------------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
-        options = options or {}
-        unknown = set(options) - {"family", "scenario_seed", "scenario"}
-        if unknown:
-            raise ConfigError(f"reset options: unknown key(s) {sorted(unknown)}")
-        if "scenario" in options:
-            sc: Scenario = options["scenario"]
-        else:
-            fam = options.get("family")
-            if fam is None:
-                fam = self._families[int(self.np_random.choice(len(self._families), p=self._probs))]
-            s_seed = options.get("scenario_seed")
-            if s_seed is None:
-                s_seed = self.config.seed_base + int(self.np_random.integers(10_000_000))
-            sc = make_scenario(str(fam), int(s_seed))
-        self.scenario = sc
-        self.sim = Simulation(sc, self.sensor, sc.seed)
-        self.follower.reset(sc.robot)
-        self._peer_follower.reset(sc.robot)
-        self._peer_paths = [None] + [
-            TrackedPath(PathPlan(np.array([r.start, r.goal], dtype=float))) for r in sc.robots[1:]
-        ]
-        f = self._frame()
-        self._frames.clear()
-        for _ in range(N_FRAMES):
-            self._frames.append(f)
+    def _start(self) -> dict[str, np.ndarray]:
+        assert self.scenario is not None
+        self.follower.reset(self.scenario.robot)
+        self._frames.reset(*self._frame())
         self.last_plan = None
-        return self._obs(), {"family": sc.family, "scenario_seed": sc.seed}
+        return self._observe()
 
-    def _peer_commands(self) -> list[tuple[float, float] | None]:
-        sim = self.sim
-        assert sim is not None
-        cmds: list[tuple[float, float] | None] = [None] * len(sim.robots)
-        for j in range(1, len(sim.robots)):
-            tp = self._peer_paths[j]
-            if not sim.active[j] or tp is None:
-                continue
-            st = sim.robots[j].state
-            tp.update(st.x, st.y)
-            fc = self._peer_follower.command(st, tp, True)
-            cmds[j] = (fc.v, fc.delta)
-        return cmds
-
-    def step(
-        self, action: np.ndarray
-    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
+    def _act(self, action: np.ndarray) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+        """Drive one Bézier path (the option) until it ends or is interrupted."""
         sim, sc, cfg = self.sim, self.scenario, self.config
-        if sim is None or sc is None:
-            raise ConfigError("PathRLEnv.step called before reset")
+        assert sim is not None and sc is not None
         a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
         ctrl = cfg.control_points(a, sim.robots[0].state.delta, sc.robot)
         r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
@@ -344,8 +267,7 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.last_plan = plan
         tp = TrackedPath(plan)
         self.follower.new_path(tp)
-        g = sim.goals[0]
-        d0 = math.hypot(st.x - g[0], st.y - g[1])
+        d0 = self._goal_distance()
         steps = 0
         steer_change = 0.0
         steering: list[float] = []
@@ -358,63 +280,32 @@ class PathRLEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             fc = self.follower.command(st, tp, False)
             if fc.done:
                 break
-            cmds = self._peer_commands()
-            cmds[0] = (fc.v, fc.delta)
             delta_before = st.delta
-            rep = sim.step(cmds)
+            rep, outcome = self._advance((fc.v, fc.delta))
             steps += 1
             steer_change += abs(sim.robots[0].state.delta - delta_before)
             steering.append(float(sim.robots[0].state.delta))
-            for j in range(1, len(sim.robots)):
-                if sim.active[j] and (rep.collision[j] is not None or rep.reached[j]):
-                    sim.active[j] = False
             if sensor_frames:
-                self._frames.append(self._frame())
-            if rep.collision[0] is not None:
-                outcome = "collision_" + rep.collision[0]
-                break
-            if rep.reached[0]:
-                outcome = "success"
-                break
-            if sim.time >= sc.time_limit - 1e-9:
-                outcome = "timeout"
+                self._frames.push(*self._frame())
+            if outcome is not None:
                 break
             if rep.clearance[0] < cfg.safety_distance:
                 interrupted = True
                 break
-        st = sim.robots[0].state
-        d1 = math.hypot(st.x - g[0], st.y - g[1])
-        r_goal = cfg.r_goal if outcome == "success" else 0.0
-        r_safe = cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0
-        r_prog = cfg.progress_reward * (d0 - d1)
-        r_cont = -cfg.steer_change_penalty * steer_change
-        reward = r_goal + r_safe + r_curv + r_str + r_prog + r_cont
-        terminated = outcome is not None and outcome != "timeout"
-        truncated = outcome == "timeout"
-        if not sensor_frames:
-            self._frames.append(self._frame())
-        elif steps == 0:  # nothing was driven: the frames did not advance
-            self._frames.append(self._frame())
-        info: dict[str, Any] = {
+        if not sensor_frames or steps == 0:  # sensor frames: nothing driven, no frame yet
+            self._frames.push(*self._frame())
+        terms = {
+            "r_goal": cfg.r_goal if outcome == "success" else 0.0,
+            "r_safe": cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0,
+            "r_curvature": r_curv,
+            "r_straight": r_str,
+            "r_progress": cfg.progress_reward * (d0 - self._goal_distance()),
+            "r_steer_change": -cfg.steer_change_penalty * steer_change,
+        }
+        extra = {
             "control_steps": steps,
             "steering": steering,
             "interrupted": interrupted,
-            "r_goal": r_goal,
-            "r_safe": r_safe,
-            "r_curvature": r_curv,
-            "r_straight": r_str,
-            "r_progress": r_prog,
-            "r_steer_change": r_cont,
             "path_length": length,
-            "outcome": outcome,
-            "family": sc.family,
         }
-        if terminated or truncated:
-            info["is_success"] = outcome == "success"
-        return self._obs(), float(reward), terminated, truncated, info
-
-
-def register() -> None:
-    """Register ``navkit/PathRL-v0`` with gymnasium (idempotent)."""
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="navkit.learned.pathrl_env:PathRLEnv")
+        return terms, outcome, extra

@@ -56,17 +56,12 @@ front-wheel angle [rad]. ``info`` carries each term (``r_arrival``, ``r_collisio
 unscaled.
 
 Episodes end on arrival, collision or (when enabled) a stall (``terminated``) or at the time
-limit (``truncated``; the scenario's, or ``time_limit`` [s] when positive). Scenario
-families are sampled per episode with the current curriculum stage's weights
-(:meth:`VelocityEnv.set_stage`, called by the training loop with
-:class:`navkit.learned.curriculum.CurriculumTracker`).
-
-Training scenes use seeds ``>= seed_offset`` (10,000), so evaluations on seeds
-``0..seed_offset-1`` are held out. Generating a scene costs about 25 ms (its corridor check)
-against about 15-30 ms for a whole 100-step episode, so each worker keeps a pool of recent
-scenes and draws a new one with probability ``new_scene_prob`` (otherwise reuses one from
-the pool); an explicit ``reset(seed=...)`` clears the pool so resets are reproducible.
-Multi-robot families (``agents8``) are refused: the env drives one robot.
+limit (``truncated``; the scenario's, or ``time_limit`` [s] when positive). Scenes, the
+curriculum stage (:meth:`VelocityEnv.set_stage`), reset options (``{"family": f,
+"scene_seed": s}``) and the step result come from
+:class:`navkit.learned.env_base.LearningEnv`: training scenes use the seed plan's ``train``
+seeds; each worker keeps a pool of recent scenes and draws a new one with probability
+``new_scene_prob``. Multi-robot families (``agents8``) are refused: the env drives one robot.
 """
 
 from __future__ import annotations
@@ -75,25 +70,30 @@ import dataclasses
 import math
 from collections import deque
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from navkit.learned.env_base import N_FRAMES, FrameStack, LearningEnv, SceneConfig
 
 from navkit.config import ConfigError, from_mapping, require, to_mapping
 from navkit.planning import Observation
 from navkit.robot import RobotConfig, RobotState
-from navkit.scenarios import FAMILIES, Scenario, make_scenario
-from navkit.sensing import SensorConfig, relative_goal
-from navkit.sim import Simulation
+from navkit.scenarios import Scenario
+from navkit.sensing import SensorConfig
 
 ENV_ID = "navkit/Velocity-v0"
-N_FRAMES = 3
-"""Frames in the observation (the paper's three)."""
-TRAIN_SEED_OFFSET = 10_000
-"""Training scenes use seeds at or above this; evaluation seeds below it are held out."""
 MULTI_ROBOT_FAMILIES = ("agents8",)
+REWARD_TERMS = (
+    "r_arrival",
+    "r_collision",
+    "r_progress",
+    "r_steer",
+    "r_steer_change",
+    "r_time",
+    "r_stall",
+)
+"""The reward terms in ``info``, in summation order."""
 
 
 @dataclass(frozen=True)
@@ -131,21 +131,18 @@ class VelocityRewardConfig:
 
 
 @dataclass(frozen=True)
-class VelocityEnvConfig:
-    """Options of :class:`VelocityEnv` (YAML ``env:`` section of a training config)."""
+class VelocityEnvConfig(SceneConfig):
+    """Options of :class:`VelocityEnv` (YAML ``env:`` section of a training config; scene
+    fields: :class:`SceneConfig`)."""
 
     families: tuple[str, ...] = ("static4",)
     """Scenario families sampled per episode (the curriculum overrides them per stage)."""
-    weights: tuple[float, ...] = ()
-    """Sampling weights of ``families`` (empty: uniform)."""
     max_speed: float = 0.6
     """Top of the speed action range [m/s] (also the robot's speed limit)."""
     max_steer: float = 0.785
     """Half-range of the steering action [rad] (also the robot's steering limit)."""
     time_limit: float = 0.0
     """Episode time limit [s]; 0 uses the scenario's."""
-    goal_scale: float = 5.0
-    """Relative goal positions are divided by this [m] (angles by pi)."""
     include_velocity: bool = True
     """Append the current (v / max_speed, delta / max_steer) to the goal vector."""
     pedestrian_map: bool = False
@@ -157,33 +154,20 @@ class VelocityEnvConfig:
     """Multiplies the returned reward (``info`` terms stay unscaled)."""
     new_scene_prob: float = 0.3
     """Probability of generating a new scene at reset instead of reusing a pooled one."""
-    scene_pool: int = 200
-    """Scenes kept per family and worker for reuse."""
 
     def __post_init__(self) -> None:
-        require(len(self.families) > 0, "families", "must name at least one family")
+        super().__post_init__()
         for f in self.families:
-            require(f in FAMILIES, "families", f"unknown family {f!r}; known: {sorted(FAMILIES)}")
             require(
                 f not in MULTI_ROBOT_FAMILIES,
                 "families",
                 f"{f!r} has several robots; Velocity-v0 drives one robot",
             )
-        require(
-            not self.weights or len(self.weights) == len(self.families),
-            "weights",
-            f"must have one weight per family ({len(self.families)})",
-        )
-        require(all(w >= 0 for w in self.weights), "weights", "must be >= 0")
-        require(not self.weights or sum(self.weights) > 0, "weights", "must have a positive sum")
         require(0 < self.max_speed, "max_speed", "must be positive")
         require(0 < self.max_steer < math.pi / 2, "max_steer", "must be in (0, pi/2)")
         require(self.time_limit >= 0, "time_limit", "must be >= 0")
-        require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(self.pedestrian_speed_scale > 0, "pedestrian_speed_scale", "must be positive")
         require(self.reward_scale > 0, "reward_scale", "must be positive")
-        require(0 <= self.new_scene_prob <= 1, "new_scene_prob", "must be in [0, 1]")
-        require(self.scene_pool >= 1, "scene_pool", "must be >= 1")
 
     @classmethod
     def from_mapping(cls, data: Any) -> VelocityEnvConfig:
@@ -252,9 +236,7 @@ class FrameHistory:
         self.config = config
         self.sensor = sensor
         self.robot = robot
-        n = sensor.costmap_size
-        self._costmaps = np.zeros((N_FRAMES, n, n), dtype=np.uint8)
-        self._goals = np.zeros((N_FRAMES, 3), dtype=np.float32)
+        self._frames = FrameStack(sensor.costmap_size, 3)
         self._ped: Any = None
         if config.pedestrian_map:
             from navkit.learned.psd import PedestrianMapRenderer
@@ -289,8 +271,7 @@ class FrameHistory:
     ) -> dict[str, np.ndarray]:
         """:meth:`reset` from the raw frame: costmap ``(n, n)`` uint8, relative goal
         ``(x, y, alpha)`` [m, m, rad], robot state and the agents (world frame)."""
-        self._costmaps[:] = costmap
-        self._goals[:] = np.asarray(rel_goal, dtype=np.float32) / self._goal_div
+        self._frames.reset(costmap, np.asarray(rel_goal, dtype=np.float32) / self._goal_div)
         return self._build(state, positions, velocities, radii)
 
     def push_frame(
@@ -303,16 +284,14 @@ class FrameHistory:
         radii: Any = None,
     ) -> dict[str, np.ndarray]:
         """:meth:`push` from the raw frame (see :meth:`reset_frame`)."""
-        self._costmaps[:-1] = self._costmaps[1:]
-        self._costmaps[-1] = costmap
-        self._goals[:-1] = self._goals[1:]
-        self._goals[-1] = np.asarray(rel_goal, dtype=np.float32) / self._goal_div
+        self._frames.push(costmap, np.asarray(rel_goal, dtype=np.float32) / self._goal_div)
         return self._build(state, positions, velocities, radii)
 
     def _build(
         self, st: RobotState, positions: Any, velocities: Any, radii: Any
     ) -> dict[str, np.ndarray]:
-        cm = self._costmaps
+        frames = self._frames.observation()
+        cm = frames["costmap"]
         if self._ped is not None:
             off = self.robot.center_offset
             if positions is None:
@@ -326,9 +305,7 @@ class FrameHistory:
                 radii,
             )
             cm = np.concatenate((cm, ped), axis=0)
-        else:
-            cm = cm.copy()
-        goal = self._goals.reshape(-1)
+        goal = frames["goal"]
         if self.config.include_velocity:
             goal = np.concatenate(
                 (
@@ -343,62 +320,28 @@ class FrameHistory:
         return {"costmap": cm, "goal": goal}
 
 
-class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
-    """One robot driven by velocity commands in navkit scenarios (see module docstring).
+class VelocityEnv(LearningEnv):
+    """One robot driven by velocity commands in navkit scenarios (see module docstring)."""
 
-    ``reset(options={"family": F, "seed": S})`` or ``options={"scenario": Scenario}`` runs a
-    given scene (evaluation); otherwise scenes are sampled per the current stage."""
-
-    metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
+    reward_terms: ClassVar[tuple[str, ...]] = REWARD_TERMS
 
     def __init__(
         self,
         config: VelocityEnvConfig | dict[str, Any] | None = None,
         sensor: SensorConfig | None = None,
     ) -> None:
-        super().__init__()
         if config is None:
             config = VelocityEnvConfig()
         elif not isinstance(config, VelocityEnvConfig):
             config = VelocityEnvConfig.from_mapping(config)
-        self.config = config
-        self.sensor = sensor or SensorConfig()
-        self.observation_space = observation_space(config, self.sensor)  # type: ignore[assignment]
+        super().__init__(config, sensor)
+        self.config: VelocityEnvConfig = config
+        self.observation_space = observation_space(config, self.sensor)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self._families: tuple[str, ...] = config.families
-        self._probs = self._normalise(config.families, config.weights)
-        self._pool: dict[str, list[Scenario]] = {}
-        self._sim: Simulation | None = None
         self._history: FrameHistory | None = None
+        self._obs: dict[str, np.ndarray] = {}
         self._dist = 0.0
-        self._limit = 0
-        self._family = ""
-
-    @staticmethod
-    def _normalise(families: tuple[str, ...], weights: tuple[float, ...]) -> np.ndarray:
-        w = np.asarray(weights if weights else (1.0,) * len(families), dtype=float)
-        return w / w.sum()
-
-    def set_stage(self, families: list[str] | tuple[str, ...], weights: Any = ()) -> None:
-        """Sample episodes from ``families`` with ``weights`` from the next reset on."""
-        cfg = dataclasses.replace(self.config, families=tuple(families), weights=tuple(weights))
-        self._families = cfg.families
-        self._probs = self._normalise(cfg.families, cfg.weights)
-
-    # -- scenes ------------------------------------------------------------------------
-    def _sample_scene(self) -> Scenario:
-        rng = self.np_random
-        fam = str(self._families[int(rng.choice(len(self._families), p=self._probs))])
-        pool = self._pool.setdefault(fam, [])
-        if not pool or rng.uniform() < self.config.new_scene_prob:
-            seed = int(rng.integers(TRAIN_SEED_OFFSET, 2**31 - 1))
-            sc = make_scenario(fam, seed)
-            if len(pool) < self.config.scene_pool:
-                pool.append(sc)
-            else:
-                pool[int(rng.integers(len(pool)))] = sc
-            return sc
-        return pool[int(rng.integers(len(pool)))]
+        self._dist_window: deque[float] = deque()
 
     def _prepare(self, sc: Scenario) -> Scenario:
         if len(sc.robots) != 1:
@@ -410,70 +353,49 @@ class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             changes["time_limit"] = self.config.time_limit
         return dataclasses.replace(sc, **changes)
 
-    # -- gymnasium API -----------------------------------------------------------------
-    def reset(
-        self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-        super().reset(seed=seed)
-        if seed is not None:
-            self._pool.clear()
-        options = options or {}
-        if "scenario" in options:
-            sc = options["scenario"]
-        elif "family" in options:
-            sc = make_scenario(str(options["family"]), int(options.get("seed", 0)))
-        else:
-            sc = self._sample_scene()
-        sc = self._prepare(sc)
-        self._family = sc.family
-        sim = Simulation(sc, self.sensor, sc.seed)
-        self._sim = sim
-        self._history = FrameHistory(self.config, self.sensor, sc.robot)
-        self._limit = max(1, round(sc.time_limit / sc.robot.dt))
-        self._dist = self._goal_distance()
-        window = max(1, round(self.config.reward.stall_window / sc.robot.dt))
-        self._dist_window: deque[float] = deque([self._dist], maxlen=window + 1)
-        obs = self._history.reset_frame(*self._frame())
-        return obs, {"family": sc.family, "scenario": sc.name}
+    def _reward_scale(self) -> float:
+        return self.config.reward_scale
 
     def _frame(self) -> tuple[Any, ...]:
         """The current frame straight from the simulator (what ``sim.observe(0, costmap=True)``
         gives the planners, without building the full :class:`Observation`)."""
-        sim = self._sim
-        assert sim is not None
-        st = sim.robots[0].state
-        cm = sim.costmap_renderer.render(sim.scan(0))
-        rel = relative_goal(st.x, st.y, st.theta, sim.goals[0])
+        frame = self._sensor_frame()
         if not self.config.pedestrian_map:
-            return cm, rel, st
+            return frame
+        sim = self.sim
+        assert sim is not None
         x, y, _ = sim.sensor_pose(0)
         pos, vel, rad, _k = sim.world.agent_discs()
         if len(pos):
             seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < self.sensor.sensor_range
             pos, vel, rad = pos[seen], vel[seen], rad[seen]
-        return cm, rel, st, pos, vel, rad
+        return (*frame, pos, vel, rad)
 
-    def _goal_distance(self) -> float:
-        assert self._sim is not None
-        st = self._sim.robots[0].state
-        g = self._sim.goals[0]
-        return math.hypot(st.x - g[0], st.y - g[1])
+    def _start(self) -> dict[str, np.ndarray]:
+        sc = self.scenario
+        assert sc is not None
+        self._history = FrameHistory(self.config, self.sensor, sc.robot)
+        self._dist = self._goal_distance()
+        window = max(1, round(self.config.reward.stall_window / sc.robot.dt))
+        self._dist_window = deque([self._dist], maxlen=window + 1)
+        self._obs = self._history.reset_frame(*self._frame())
+        return self._obs
 
-    def step(
-        self, action: np.ndarray
-    ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        sim, hist = self._sim, self._history
-        if sim is None or hist is None:
-            raise ConfigError("VelocityEnv.step called before reset")
+    def _observe(self) -> dict[str, np.ndarray]:
+        return self._obs
+
+    def _act(self, action: np.ndarray) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+        """One control step of the commanded ``(v, delta)``."""
+        sim, hist = self.sim, self._history
+        assert sim is not None and hist is not None
         cfg = self.config
         rw = cfg.reward
-        v_cmd, d_cmd = action_to_command(action, cfg.max_speed, cfg.max_steer)
         prev_delta = sim.robots[0].state.delta
-        rep = sim.step([(v_cmd, d_cmd)])
+        rep, outcome = self._advance(action_to_command(action, cfg.max_speed, cfg.max_steer))
         st = sim.robots[0].state
         dist = self._goal_distance()
         terms = {
-            "r_arrival": 0.0,
+            "r_arrival": rw.arrival if outcome == "success" else 0.0,
             "r_collision": 0.0,
             "r_progress": rw.progress * (self._dist - dist),
             "r_steer": -rw.steer * max(0.0, abs(st.delta) - rw.steer_free),
@@ -481,48 +403,22 @@ class VelocityEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             "r_time": -rw.time,
             "r_stall": 0.0,
         }
+        if outcome is not None and outcome.startswith("collision"):
+            terms["r_collision"] = rw.collision
         self._dist = dist
         window = self._dist_window
         window.append(dist)
-        collision = rep.collision[0]
-        reached = bool(rep.reached[0]) and collision is None
         stalled = (
             rw.stall > 0 and len(window) == window.maxlen and window[0] - dist < rw.stall_distance
         )
-        if collision is not None:
-            terms["r_collision"] = rw.collision
-            outcome = "collision_" + collision
-        elif reached:
-            terms["r_arrival"] = rw.arrival
-            outcome = "success"
-        elif stalled:
+        if stalled and outcome in (None, "timeout"):
             terms["r_stall"] = -rw.stall
             outcome = "stall"
-        else:
-            outcome = ""
-        terminated = collision is not None or reached or stalled
-        truncated = not terminated and sim.steps >= self._limit
-        if truncated:
-            outcome = "timeout"
-        obs = hist.push_frame(*self._frame())
-        reward = float(sum(terms.values())) * cfg.reward_scale
-        info: dict[str, Any] = dict(terms)
-        info.update(
-            {
-                "v": st.v,
-                "delta": st.delta,
-                "clearance": float(rep.clearance[0]),
-                "family": self._family,
-                "steps": sim.steps,
-            }
-        )
-        if terminated or truncated:
-            info["is_success"] = reached
-            info["outcome"] = outcome
-        return obs, reward, terminated, truncated, info
-
-
-def register_velocity_env() -> None:
-    """Register ``navkit/Velocity-v0`` with gymnasium (idempotent)."""
-    if ENV_ID not in gym.registry:
-        gym.register(id=ENV_ID, entry_point="navkit.learned.velocity_env:VelocityEnv")
+        self._obs = hist.push_frame(*self._frame())
+        extra = {
+            "v": st.v,
+            "delta": st.delta,
+            "clearance": float(rep.clearance[0]),
+            "steps": sim.steps,
+        }
+        return terms, outcome, extra

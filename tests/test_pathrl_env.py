@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage, paper_curriculum
-from navkit.learned.pathrl_env import ENV_ID, PathRLEnv, PathRLEnvConfig, register
+from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 
 from navkit.config import ConfigError
 from navkit.scenarios import RobotSpec, Scenario
@@ -28,14 +28,6 @@ def test_env_checkers_pass() -> None:
     check_env(PathRLEnv({"families": ["static4"]}), skip_render_check=True)
     sb3_check_env(PathRLEnv({"families": ["static4"]}), warn=True)
     check_env(PathRLEnv({"families": ["agents8"], "frames": "sensor"}), skip_render_check=True)
-
-
-def test_registered_id() -> None:
-    register()
-    env = gym.make(ENV_ID, config={"families": ["static4"]})
-    obs, _ = env.reset(seed=0)
-    assert obs["costmap"].shape == (3, 84, 84) and obs["costmap"].dtype == np.uint8
-    assert obs["goal"].shape == (9,) and obs["goal"].dtype == np.float32
 
 
 def test_reset_frames_identical_and_path_frames_shift() -> None:
@@ -166,13 +158,6 @@ def test_determinism_same_seed() -> None:
 
     assert run(3) == run(3)
     assert run(3) != run(4)
-
-
-def test_training_seeds_are_held_out() -> None:
-    env = PathRLEnv({"families": ["static4"]})
-    for s in range(20):
-        _, info = env.reset(seed=s)
-        assert info["scenario_seed"] >= env.config.seed_base
 
 
 def test_sensor_frames_are_last_control_steps() -> None:

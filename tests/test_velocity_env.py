@@ -11,13 +11,10 @@ import numpy as np
 import pytest
 from navkit.learned.psd import PedestrianMapRenderer
 from navkit.learned.velocity_env import (
-    ENV_ID,
-    TRAIN_SEED_OFFSET,
     VelocityEnv,
     VelocityEnvConfig,
     VelocityRewardConfig,
     action_to_command,
-    register_velocity_env,
 )
 
 from navkit.config import ConfigError, NavkitError
@@ -38,16 +35,6 @@ def test_both_checkers_pass() -> None:
         cfg = VelocityEnvConfig(families=("dyn4x4",), pedestrian_map=ped)
         check_env(VelocityEnv(cfg), skip_render_check=True)
         sb3_check_env(VelocityEnv(cfg))
-
-
-def test_registration() -> None:
-    import gymnasium as gym
-
-    register_velocity_env()
-    register_velocity_env()  # idempotent
-    env = gym.make(ENV_ID, config={"families": ["static4"]})
-    obs, _ = env.reset(seed=3)
-    assert obs["costmap"].shape == (3, 84, 84) and obs["goal"].shape == (11,)
 
 
 def test_layout_matches_pathrl_extractor() -> None:
@@ -185,14 +172,6 @@ def test_same_seed_same_rollout() -> None:
         return out
 
     assert rollout() == rollout()
-
-
-def test_training_scenes_are_held_out_from_eval_seeds() -> None:
-    env = VelocityEnv(VelocityEnvConfig(families=("static4",), new_scene_prob=1.0))
-    env.reset(seed=0)
-    for _ in range(5):
-        _, info = env.reset()
-        assert int(info["scenario"].rsplit("-", 1)[1]) >= TRAIN_SEED_OFFSET
 
 
 def test_set_stage_changes_families() -> None:
