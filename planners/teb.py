@@ -75,7 +75,11 @@ projection on a global route: by default (``route=ompl``) an OMPL Dubins path ar
 static obstacles seen so far (:mod:`navkit.planners.ompl_planner`), replanned when newly
 seen obstacles block it, as move_base's global planner would do (that cycle pays one OMPL
 plan, tens of ms); ``route=straight`` uses the segment to the goal (the local goal is then
-slid along the route out of obstacles).
+slid along the route out of obstacles). Under a host route (``Observation.route``: the
+host's global planner on the known map, :mod:`navkit.routes`) TEB plans no route of its own:
+it places its local goal ``lookahead`` ahead on the host's route, follows the host's re-plans
+(a new route array), and takes the route's end as the final goal (``obs.goal`` is then only
+the host's sub-goal, which moves every step).
 
 Information. The planner uses what the robot senses: the observation's static obstacles
 and agents (positions and velocities) within sensor range; the route planner remembers
@@ -456,7 +460,8 @@ class TebPlanner(Planner):
         self._need_init = True
         self._fails = 0  # consecutive failed cycles
         self._seed = int(ctx.seed) * 1_000_003 + int(ctx.robot_index)
-        self._n_route = 0
+        self._n_route = 0  # OMPL route plans (none under a host route)
+        self._host_poses: FloatArray | None = None  # the host route array last seen
 
     # -- obstacles and route -------------------------------------------------------------
     def _obstacles(self, obs: Observation) -> Obstacles:
@@ -504,6 +509,8 @@ class TebPlanner(Planner):
     def _update_route(self, obs: Observation) -> Route:
         cfg = self.config
         st = obs.state
+        if obs.route is not None:
+            return self._host_route(obs)
         changed = self.memory.add(obs.circles, obs.rects)
         goal = np.asarray(obs.goal, dtype=float)
         new_goal = self._route_goal is None or not np.allclose(goal, self._route_goal)
@@ -519,6 +526,20 @@ class TebPlanner(Planner):
             if cfg.route == "ompl":
                 self._plan_route(obs, force=True)
             self.route.update(st.x, st.y)
+        return self.route
+
+    def _host_route(self, obs: Observation) -> Route:
+        """The host's global route (``obs.route``), taken as it is: TEB plans no route of its
+        own under a host route. A new route array (the host re-planned) restarts the
+        progress on it."""
+        assert obs.route is not None
+        st = obs.state
+        if self._host_poses is not obs.route:
+            self._host_poses = obs.route
+            self.route = Route(obs.route)
+            self._route_goal = np.asarray(obs.route[-1], dtype=float).copy()
+        assert self.route is not None
+        self.route.update(st.x, st.y)
         return self.route
 
     def _plan_route(self, obs: Observation, force: bool = False) -> None:
@@ -560,8 +581,9 @@ class TebPlanner(Planner):
 
     def _local_goal(self, obs: Observation, route: Route, ob: Obstacles) -> tuple[FloatArray, bool]:
         goal, final = route.local_goal(self.config.lookahead)
+        end = self._final_goal(obs)
         if final:
-            g = np.asarray(obs.goal, dtype=float)
+            g = end
             return np.array([g[0], g[1], goal[2]]), True
         # Slide a local goal that lies in an obstacle along the route until it is free.
         static = ob.velocities[:, 0] == 0
@@ -570,11 +592,18 @@ class TebPlanner(Planner):
         for extra in np.arange(0.0, 2.0, 0.1):
             g, fin = route.local_goal(self.config.lookahead + extra)
             if fin:
-                gg = np.asarray(obs.goal, dtype=float)
-                return np.array([gg[0], gg[1], g[2]]), True
+                return np.array([end[0], end[1], g[2]]), True
             if len(c) == 0 or (np.hypot(*(c - g[:2]).T) > r).all():
                 return g, False
         return goal, False
+
+    @staticmethod
+    def _final_goal(obs: Observation) -> FloatArray:
+        """The episode's goal: the end of the host's route, else the observation's goal (under
+        a host route ``obs.goal`` is only the host's sub-goal)."""
+        if obs.route is not None:
+            return np.asarray(obs.route[-1], dtype=float)
+        return np.asarray(obs.goal, dtype=float)
 
     # -- initial guesses -----------------------------------------------------------------
     def _guess_through(self, state: FloatArray, waypoints: list[FloatArray]) -> Band:
