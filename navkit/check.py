@@ -39,14 +39,15 @@ def check_planner(
     seed: int = 0,
 ) -> None:
     """Check ``planner`` against the interface contract (see the module docstring)."""
-    from navkit.registry import make_follower, make_planner
+    from navkit.registry import follower_for, make_planner
 
     p = make_planner(planner) if isinstance(planner, str) else planner
-    f = make_follower(follower) if isinstance(follower, str) else follower
     if not isinstance(p, Planner):
         _fail(f"{type(p).__name__} is not a navkit.planning.Planner")
     if p.kind not in ("path", "command"):
         _fail(f"kind must be 'path' or 'command', got {p.kind!r}")
+    # the follower navkit run would give it, unless the caller names one
+    f = follower if isinstance(follower, Follower) else follower_for(p, follower)
     if not dataclasses.is_dataclass(p.Config):
         _fail("Config must be a dataclass")
     for fam in families:

@@ -12,7 +12,7 @@ import sys
 import pandas as pd
 
 from navkit.metrics import episode_metrics
-from navkit.registry import make_planner, planner_ids
+from navkit.registry import follower_for, make_planner, planner_ids
 from navkit.scenarios import make_scenario
 from navkit.sim import run_episode
 
@@ -28,7 +28,12 @@ def main(episodes: int = 5) -> int:
         for fam in SCENES:
             for seed in range(episodes):
                 for ep in run_episode(
-                    make_scenario(fam, seed), planner, seed=seed, planner_id=pid, record_scene=False
+                    make_scenario(fam, seed),
+                    planner,
+                    follower_for(planner),
+                    seed=seed,
+                    planner_id=pid,
+                    record_scene=False,
                 ):
                     rows.append({"scenario": fam, "planner": pid, **episode_metrics(ep)})
     df = pd.DataFrame(rows)

@@ -172,14 +172,25 @@ def follower_spec_for(planner: Planner, requested: str | None) -> str:
 
 
 def make_follower(spec: str, **overrides: Any) -> Follower:
-    """Instantiate a follower from ``"id[:key=value,...]"``."""
+    """Instantiate a follower from ``"id[:key=value,...]"`` (``spec`` kept on it, as on a
+    planner, to label its episodes)."""
     id_, options = parse_spec(spec)
     cls = follower_class(id_)
     options.update(overrides)
     try:
-        return cls(**options)
+        follower = cls(**options)
     except ConfigError as e:
         raise ConfigError(f"follower {id_!r}: {e}") from None
+    follower.spec = spec  # type: ignore[attr-defined]
+    return follower
+
+
+def follower_for(planner: Planner, requested: str | None = None) -> Follower | None:
+    """The follower that drives ``planner`` (:func:`follower_spec_for`): None for a command
+    planner, else a fresh follower of the ``requested`` spec or the planner's own. What the
+    callers of :func:`navkit.sim.run_episode` hand it (``navkit run``, the harness)."""
+    spec = follower_spec_for(planner, requested)
+    return None if spec == "none" else make_follower(spec)
 
 
 def config_fields(cls: type) -> list[tuple[str, Any, str]]:

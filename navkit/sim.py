@@ -435,6 +435,53 @@ def _brake(state: RobotState) -> tuple[float, float]:
     return 0.0, state.delta
 
 
+@dataclass
+class StepResult:
+    """What one :func:`advance` did to each robot."""
+
+    report: StepReport
+    """The simulator's collisions, arrivals and clearances of the step."""
+    stepped: list[bool]
+    """Per robot: it was active and commanded, so it moved this step."""
+    new_contact: list[bool]
+    """Per robot: a collision began this step (one event per contact)."""
+    ended: list[Outcome | None]
+    """Per robot: the outcome its episode ended with this step (a collision, when collisions
+    end episodes, or success), else None. Ended robots are no longer active."""
+
+
+def advance(
+    sim: Simulation, commands: list[tuple[float, float] | None], stop_on_collision: bool = True
+) -> StepResult:
+    """One control period of an episode: :meth:`Simulation.step` with ``commands`` (None for
+    a robot that is inactive or not commanded), then the episode rules for every robot that
+    moved: a collision starts a contact event and, with ``stop_on_collision``, ends the robot
+    with ``collision_<kind>``; a robot at its goal ends with ``success``. The one step rule of
+    :func:`run_episode` and the learning environments; time limits are the caller's."""
+    n = len(sim.robots)
+    stepped = [sim.active[i] and commands[i] is not None for i in range(n)]
+    rep = sim.step(commands)
+    new_contact = [False] * n
+    ended: list[Outcome | None] = [None] * n
+    for i in range(n):
+        if not stepped[i]:
+            continue
+        kind = rep.collision[i]
+        if kind is not None:
+            new_contact[i] = not sim._in_contact[i]
+            sim._in_contact[i] = True
+            if stop_on_collision:
+                ended[i] = Outcome("collision_" + kind)
+                sim.active[i] = False
+                continue
+        else:
+            sim._in_contact[i] = False
+        if rep.reached[i]:
+            ended[i] = Outcome.SUCCESS
+            sim.active[i] = False
+    return StepResult(rep, stepped, new_contact, ended)
+
+
 def run_episode(
     scenario: Scenario,
     planner: Planner,
@@ -451,27 +498,32 @@ def run_episode(
     """Run every robot of ``scenario`` to its end; one :class:`Episode` per robot.
 
     Each robot gets its own deep copy of ``planner`` (and of ``follower``), reset with the
-    same ``seed`` (default: the scenario's) and its robot index. Path planners need a
-    ``follower``; when none is given, the planner's ``preferred_follower`` is made (pure
-    pursuit when it names none). ``route`` (``"auto"`` / ``"none"``) overrides the scene's
-    ``route`` setting.
+    same ``seed`` (default: the scenario's) and its robot index. A path planner is driven by
+    the caller's ``follower`` (:func:`navkit.registry.follower_for` makes the one ``navkit
+    run`` uses); a command planner takes none. ``follower_id`` labels the episodes (default: the
+    follower's registry spec, else its class name). ``route`` (``"auto"`` / ``"none"``)
+    overrides the scene's ``route`` setting.
     """
-    from navkit.registry import follower_spec_for, make_follower
+    if planner.kind == "path" and follower is None:
+        from navkit.registry import follower_spec_for, make_follower
 
+        follower_id = follower_spec_for(planner, follower_id)
+        follower = make_follower(follower_id)
     seed = scenario.seed if seed is None else seed
     sim = Simulation(scenario, sensor, seed, route)
     n = len(sim.robots)
     dt = scenario.robot.dt
-    if planner.kind == "path" and follower is None:
-        follower_id = follower_spec_for(planner, follower_id)
-        follower = make_follower(follower_id)
     planners = [planner] + [copy.deepcopy(planner) for _ in range(n - 1)]
     followers: list[Follower | None] = [
         None if follower is None else (follower if i == 0 else copy.deepcopy(follower))
         for i in range(n)
     ]
     pid = planner_id or type(planner).__name__
-    fid = None if planner.kind == "command" else (follower_id or type(follower).__name__)
+    fid = (
+        None
+        if planner.kind == "command" or follower is None
+        else (follower_id or getattr(follower, "spec", None) or type(follower).__name__)
+    )
     states: list[list[list[float]]] = [[] for _ in range(n)]
     commands: list[list[tuple[float, float]]] = [[] for _ in range(n)]
     clearances: list[list[float]] = [[] for _ in range(n)]
@@ -559,29 +611,17 @@ def run_episode(
                 sim.active[i] = False
                 continue
             cmds[i] = cmd
-        active_before = list(sim.active)
-        rep = sim.step(cmds)
+        res = advance(sim, cmds, stop_on_collision)
         for i in range(n):
-            if not active_before[i] or cmds[i] is None:
+            if not res.stepped[i]:
                 continue
             s = sim.robots[i].state
             states[i].append([s.x, s.y, s.theta, s.v, s.delta])
             commands[i].append((s.v, s.delta))
-            clearances[i].append(rep.clearance[i])
-            kind = rep.collision[i]
-            if kind is not None:
-                if not sim._in_contact[i]:
-                    n_coll[i] += 1
-                sim._in_contact[i] = True
-                if stop_on_collision:
-                    outcome[i] = Outcome("collision_" + kind)
-                    sim.active[i] = False
-                    continue
-            else:
-                sim._in_contact[i] = False
-            if rep.reached[i]:
-                outcome[i] = Outcome.SUCCESS
-                sim.active[i] = False
+            clearances[i].append(res.report.clearance[i])
+            n_coll[i] += res.new_contact[i]
+            if res.ended[i] is not None:
+                outcome[i] = res.ended[i]
         log_scene()
     episodes = []
     for i in range(n):

@@ -14,7 +14,13 @@ from navkit.config import ConfigError
 from navkit.followers.curvature import CurvatureFollower
 from navkit.paths import TrackedPath
 from navkit.planning import PathPlan
-from navkit.registry import DEFAULT_FOLLOWER, follower_spec_for, make_follower, make_planner
+from navkit.registry import (
+    DEFAULT_FOLLOWER,
+    follower_for,
+    follower_spec_for,
+    make_follower,
+    make_planner,
+)
 from navkit.robot import AckermannRobot, RobotConfig, RobotState
 from navkit.scenarios import resolve_scenario
 from navkit.sim import run_episode
@@ -96,11 +102,11 @@ def test_follower_spec_for_each_case() -> None:
     assert follower_spec_for(path, "mpc") == "mpc"  # the user's choice wins
 
 
-def test_run_episode_drives_a_path_planner_with_its_preferred_follower() -> None:
+def test_follower_for_gives_a_path_planner_its_preferred_follower() -> None:
     sc = resolve_scenario("empty", 0)
     p = make_planner("straight")
     p.preferred_follower = "curvature:bandwidth=3"
-    (ep,) = run_episode(sc, p, seed=0)
+    (ep,) = run_episode(sc, p, follower_for(p), seed=0)
     assert ep.follower == "curvature:bandwidth=3"
     assert ep.outcome.value == "success"
     (ep2,) = run_episode(sc, p, make_follower("pure_pursuit"), seed=0, follower_id="pure_pursuit")
