@@ -210,7 +210,32 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
-def build_parser() -> argparse.ArgumentParser:
+SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
+    "compare": (
+        "navkit.evaluation.compare_cli",
+        "add_compare_parser",
+        "compare planners on the same episodes; print the paper's table",
+    ),
+    "train": ("navkit.train_cli", "add_train_parser", "train a policy (pathrl, ppo, sac, psd)"),
+    "ros": (
+        "navkit.ros.cli",
+        "add_ros_parser",
+        "run a planner as a ROS 2 node (scan, odom, goal in; commands, path out)",
+    ),
+}
+"""Sub-commands that live in other modules and packages of the distribution: name ->
+(module, hook that adds the sub-command's parser, its one-line help). The core's own modules
+never import these packages; this entry point reaches them only by the module names here,
+imported when their sub-command runs (``navkit list`` imports neither pandas nor torch)."""
+
+
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """navkit's argument parser. ``command`` None: every sub-command's full parser (the
+    documentation's command-line reference); a name: only that sub-command's module of
+    :data:`SUBCOMMANDS` is imported, the others are listed with their one-line help."""
+    import importlib
+    import importlib.util
+
     parser = argparse.ArgumentParser(prog="navkit", description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -256,19 +281,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("planner", help="planner or follower spec, or 'all'")
     p.set_defaults(func=_cmd_check)
 
-    # Sub-commands that live in other packages of the distribution. A module that exists
-    # but fails to import raises: import errors are never swallowed.
-    import importlib
-    import importlib.util
-
-    for module, hook in (
-        ("navkit.evaluation.compare_cli", "add_compare_parser"),
-        ("navkit.train_cli", "add_train_parser"),
-        ("navkit.ros.cli", "add_ros_parser"),
-    ):
-        if importlib.util.find_spec(module) is not None:
+    for name, (module, hook, help_) in SUBCOMMANDS.items():
+        if importlib.util.find_spec(module) is None:
+            continue  # that part of the distribution is not installed
+        if command is None or command == name:
+            # a module that exists but fails to import raises: never swallowed
             getattr(importlib.import_module(module), hook)(sub)
+        else:
+            sub.add_parser(name, help=help_)
     return parser
+
+
+def invoked_command(argv: Sequence[str] | None) -> str | None:
+    """The sub-command named on the command line (its first positional word), or None."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    return next((a for a in args if not a.startswith("-")), None)
 
 
 def log_dir() -> Path:
@@ -336,7 +363,7 @@ def guarded(prog: str, func: Callable[[], int | None], argv: Sequence[str] | Non
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
+    parser = build_parser(invoked_command(argv) or "")
     args = parser.parse_args(argv)
     return guarded("navkit", lambda: args.func(args), argv)
 

@@ -73,3 +73,60 @@ def test_list(capsys):
     assert main(["list"]) == 0
     out = capsys.readouterr().out
     assert "straight" in out and "static16" in out and "pure_pursuit" in out
+
+
+def test_run_a_variant_drives_under_its_speed_limit(capsys, monkeypatch):
+    # navkit run accepts what navkit compare accepts: the variant's robot limit is the one
+    # the episode drives under (the straight line is 4-6 m; 0.4 m/s gives at least 10 s).
+    import navkit.sim
+
+    seen = []
+    real = navkit.sim.run_episode
+    monkeypatch.setattr(
+        navkit.sim, "run_episode", lambda *a, **k: seen.append(real(*a, **k)) or seen[-1]
+    )
+    argv = ["run", "--planner", "straight", "--scenario", "empty@max_speed=0.4", "--seed", "2"]
+    assert main(argv) == 0
+    assert "scenario empty-2@max_speed=0.4" in capsys.readouterr().out
+    (ep,) = seen[0]
+    v = ep.commands[:, 0]
+    assert ep.success and v.max() == pytest.approx(0.4)
+    (fast,) = real(*_straight_on("empty", 2))
+    assert fast.commands[:, 0].max() == pytest.approx(0.6)  # the default robot's limit
+    assert ep.duration > fast.duration * 1.3
+
+
+def _straight_on(family, seed):
+    from navkit.registry import follower_for, make_planner
+    from navkit.scenarios import resolve_scenario
+
+    p = make_planner("straight")
+    return resolve_scenario(family, seed), p, follower_for(p)
+
+
+def test_subcommands_load_only_when_run():
+    # navkit list imports no module of the evaluation or the learning package (finding a
+    # sub-command's module imports only its package's __init__); the listed one-line help of
+    # a sub-command is its parser's own.
+    import argparse
+    import subprocess
+    import sys
+
+    code = (
+        "import sys; from navkit.cli import main; main(['list']);"
+        "print(sorted(m for m in sys.modules if m.startswith(('navkit.evaluation.',"
+        " 'navkit.learned.', 'navkit.train_cli', 'pandas', 'torch'))))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip().splitlines()[-1] == "[]"
+
+    from navkit.cli import SUBCOMMANDS, build_parser
+
+    def helps(parser):
+        act = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return {c.dest: c.help for c in act._choices_actions}
+
+    full = helps(build_parser())
+    for name, (_module, _hook, help_) in SUBCOMMANDS.items():
+        assert full[name] == help_
+        assert helps(build_parser(name)) == full
