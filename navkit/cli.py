@@ -282,8 +282,10 @@ def build_parser(command: str | None = None) -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_check)
 
     for name, (module, hook, help_) in SUBCOMMANDS.items():
-        if importlib.util.find_spec(module) is None:
-            continue  # that part of the distribution is not installed
+        # Whether that part of the distribution is installed is asked of the module's package,
+        # which imports only the package's parent (never pandas or torch).
+        if importlib.util.find_spec(module.rpartition(".")[0]) is None:
+            continue
         if command is None or command == name:
             # a module that exists but fails to import raises: never swallowed
             getattr(importlib.import_module(module), hook)(sub)

@@ -105,17 +105,16 @@ def _straight_on(family, seed):
 
 
 def test_subcommands_load_only_when_run():
-    # navkit list imports no module of the evaluation or the learning package (finding a
-    # sub-command's module imports only its package's __init__); the listed one-line help of
-    # a sub-command is its parser's own.
+    # navkit list imports neither the evaluation nor the learning package; the listed
+    # one-line help of a sub-command is its parser's own.
     import argparse
     import subprocess
     import sys
 
     code = (
         "import sys; from navkit.cli import main; main(['list']);"
-        "print(sorted(m for m in sys.modules if m.startswith(('navkit.evaluation.',"
-        " 'navkit.learned.', 'navkit.train_cli', 'pandas', 'torch'))))"
+        "print(sorted(m for m in sys.modules if m.startswith(('navkit.evaluation',"
+        " 'navkit.learned', 'navkit.train_cli', 'pandas', 'torch'))))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().splitlines()[-1] == "[]"
