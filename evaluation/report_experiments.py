@@ -31,6 +31,7 @@ from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import DEFAULT_METRICS, MetricSpec, ResultsTable
 
 from navkit.config import NavkitError
+from navkit.scenarios import MAP_FAMILIES, MAP_ROUTES
 
 #: The 0.2 m/s models of the speed-robustness figure (planner option naming the checkpoint).
 SPEED_MODELS: dict[str, str] = {
@@ -80,6 +81,43 @@ SHIELD: dict[str, str] = {
 }
 
 
+def _route_families(crowd: bool) -> tuple[str, ...]:
+    """One ``<family>_route<k>`` scenario per route of the shipped maps' static (or crowd)
+    families (:data:`navkit.scenarios.MAP_ROUTES`)."""
+    return tuple(
+        f"{fam}_route{k}"
+        for fam in MAP_FAMILIES
+        if fam.endswith("_crowd") == crowd
+        for k in range(len(MAP_ROUTES[fam]))
+    )
+
+
+#: Table III's routes: every route of the shipped building maps, one scenario each (a
+#: route's episodes differ only by seed: pedestrians, noise). 8 static, 4 with 25-35
+#: social-force pedestrians, as the paper's 8 + 4 "global paths".
+TABLE3_STATIC_ROUTES: tuple[str, ...] = _route_families(crowd=False)
+TABLE3_CROWD_ROUTES: tuple[str, ...] = _route_families(crowd=True)
+TABLE3_RUNS = 5
+"""Runs (seeds) per route, as the paper's 5."""
+TABLE3_GROUPS: dict[str, tuple[str, ...]] = {
+    "map_routes_static": TABLE3_STATIC_ROUTES,
+    "map_routes_crowd": TABLE3_CROWD_ROUTES,
+}
+"""Table III's columns: the static routes pooled, the crowded routes pooled."""
+
+#: The paper's Table III with NCOLL as collision events per run (its counts over 40 static
+#: and 20 crowded runs), so that it compares with our mean over the same number of runs.
+PAPER_TABLE3_MAP: PaperCells = {
+    (group, method): {
+        **cells,
+        "NCOLL": cells["NCOLL"] / (TABLE3_RUNS * len(TABLE3_GROUPS[group])),
+    }
+    for (paper_scen, method), cells in PAPER_TABLE3.items()
+    for group in TABLE3_GROUPS
+    if paper_scen == ("long_routes_static" if group == "map_routes_static" else "long_routes")
+}
+
+
 @dataclass(frozen=True)
 class TableSpec:
     """One table of the report: methods (label -> spec) x scenarios, selected columns."""
@@ -95,6 +133,25 @@ class TableSpec:
     not_comparable: tuple[str, ...] = ()
     """Columns whose paper value measures something else (shown, not compared)."""
     note: str = ""
+    episodes: int | None = None
+    """Episodes per scenario when the table fixes it (Table III: 5 runs per route), unless
+    ``ReportConfig.long_episodes`` is given; None: the report's own count."""
+    groups: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Table columns that pool several scenarios (group name -> its scenarios); the
+    per-scenario rows go to ``<id>_routes.*`` beside the pooled table."""
+    labels: dict[str, str] = field(default_factory=dict)
+    """Display names of scenarios and groups (else ``report_paper.SCEN_LABELS``)."""
+    figures: tuple[str, ...] = ()
+    """Method labels drawn on the first seed of every scenario (``<id>_routes/*.png``)."""
+
+    def columns_of(self) -> tuple[str, ...]:
+        """The table's columns: its groups (in order), then scenarios in no group."""
+        grouped = {s for g in self.groups.values() for s in g}
+        present = [g for g, members in self.groups.items() if set(members) & set(self.scenarios)]
+        return tuple(present) + tuple(s for s in self.scenarios if s not in grouped)
+
+    def group_of(self, scenario: str) -> str:
+        return next((g for g, m in self.groups.items() if scenario in m), scenario)
 
 
 @dataclass
@@ -152,17 +209,42 @@ def default_tables() -> tuple[TableSpec, ...]:
         ),
         TableSpec(
             "table3",
-            "Table III: PathRL vs TEB on long routes (collisions counted, run continued)",
+            "Table III: global routes through building maps (collisions counted, run continued)",
+            dict(METHODS),
+            TABLE3_STATIC_ROUTES + TABLE3_CROWD_ROUTES,
+            ("SUCC", "NCOLL", "TIME"),
+            PAPER_TABLE3_MAP,
+            store="long",
+            episodes=TABLE3_RUNS,
+            groups=dict(TABLE3_GROUPS),
+            labels={
+                "map_routes_static": f"Map routes, static ({len(TABLE3_STATIC_ROUTES)} routes)",
+                "map_routes_crowd": f"Map routes, 25-35 pedestrians "
+                f"({len(TABLE3_CROWD_ROUTES)} routes)",
+            },
+            figures=("PathRL", "TEB"),
+            note="Every route of the shipped building maps (office, warehouse, hall; "
+            "`docs/maps.md`), each a scenario `<map>_route<k>` run with "
+            f"{TABLE3_RUNS} seeds (the seed varies the pedestrians and the sensor noise, not the "
+            "route), every method under the same global route (`route: auto`: A* on the known "
+            "map, the sub-goal 2 m ahead on it, `navkit.routes`). A collision is counted and "
+            "the run goes on. NCOLL is the mean number of collision events per run; the "
+            "paper's column is its total count divided by its runs (40 static, 20 crowded). "
+            "The paper's routes are Gazebo buildings; ours are the three shipped maps.",
+        ),
+        TableSpec(
+            "table3_open",
+            "Table III, open arena (ours): PathRL vs TEB on long routes without a map",
             {"PathRL": METHODS["PathRL"], "TEB": METHODS["TEB"]},
             ("long_routes_static", "long_routes"),
             ("SUCC", "NCOLL", "TIME"),
             PAPER_TABLE3,
             store="long",
             not_comparable=("NCOLL",),
-            note="The paper's NCOLL is a total count over its runs (8 static routes x 5, 4 "
-            "crowded routes x 5); ours is the mean number of collision events per episode, so "
-            "the two are shown side by side but not compared. The paper's routes were Gazebo "
-            "worlds; ours are the `long_routes` family (20 m x 20 m, 12-16 m routes).",
+            note="Not the paper's setting: the `long_routes` families are open 20 m x 20 m "
+            "arenas with 8 obstacles and 12-16 m routes, where no global route is needed. The "
+            "paper's NCOLL is a total count over its runs; ours is the mean per episode, shown "
+            "beside it but not compared.",
         ),
         TableSpec(
             "table4",

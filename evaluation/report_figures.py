@@ -122,9 +122,14 @@ def _safe(name: str) -> str:
 
 
 def trajectory_figures(
-    table: TableSpec, av: Availability, episodes_seeds: list[tuple[str, int]], out_dir: Path
+    table: TableSpec,
+    av: Availability,
+    episodes_seeds: list[tuple[str, int]],
+    out_dir: Path,
+    stop_on_collision: bool = True,
 ) -> list[tuple[str, int, str, str]]:
-    """One PNG per (scenario, seed, method): every method on the same seeds."""
+    """One PNG per (scenario, seed, method): every method on the same seeds (a map scene
+    with its occupancy grid and, when routed, the global route; :mod:`navkit.render`)."""
     from navkit.render import plot_episodes
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -134,7 +139,7 @@ def trajectory_figures(
             run = av.runs.get(spec)
             if run is None:
                 continue
-            sc, eps = _replay(spec, run.follower, s, seed, True)
+            sc, eps = _replay(spec, run.follower, s, seed, stop_on_collision)
             path = out_dir / f"{_safe(s)}_{seed}_{_safe(label)}.png"
             outs = ", ".join(sorted({e.outcome.value for e in eps}))
             plot_episodes(sc, eps, path, title=f"{s} seed {seed} - {label} - {outs}")

@@ -40,7 +40,8 @@ def table_markdown(
     lines = ["| " + " | ".join(hs) + " |", "|" + "|".join("---" for _ in hs) + "|"]
     verdicts: list[str] = []
     have = {(r.scenario, r.planner): r for r in table.rows}
-    for s in spec.scenarios:
+    shown = list(dict.fromkeys(r.scenario for r in table.rows)) if spec.groups else []
+    for s in shown or spec.columns_of():
         for label, pspec in spec.methods.items():
             paper = spec.paper.get((s, label), {})
             r = have.get((s, label))
@@ -48,7 +49,7 @@ def table_markdown(
                 if pspec not in av.runs and not paper:
                     continue
                 why = av.missing.get(pspec) or av.missing_scenarios.get(s) or "no episodes"
-                cells = [SCEN_LABELS.get(s, s), label, "0"] + ["not available"] * len(spec.columns)
+                cells = [_label(spec, s), label, "0"] + ["not available"] * len(spec.columns)
                 cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
                 lines.append("| " + " | ".join(cells) + " |")
                 if paper:
@@ -59,7 +60,7 @@ def table_markdown(
                         + (" (see *Not available*)." if listed else f" ({why}).")
                     )
                 continue
-            cells = [SCEN_LABELS.get(s, s), label, str(r.n)]
+            cells = [_label(spec, s), label, str(r.n)]
             for c in spec.columns:
                 iv, d = _iv(r, c), _digits(c)
                 cells.append(
@@ -84,10 +85,42 @@ def table_markdown(
     return "\n".join(lines), verdicts
 
 
+def _label(spec: TableSpec, scenario: str) -> str:
+    return spec.labels.get(scenario) or SCEN_LABELS.get(scenario, scenario)
+
+
 def _fmt_paper(v: float | None, col: str) -> str:
     if v is None:
         return "-"
     return f"{v:g}" if col == "NCOLL" else f"{v:.{_digits(col)}f}"
+
+
+def routes_markdown(spec: TableSpec, per_route: ResultsTable, runs: int) -> str:
+    """Per-scenario successes (``k/n``) and collision events of every method: the rows the
+    pooled columns of ``spec`` are made of."""
+    methods = list(dict.fromkeys(r.planner for r in per_route.rows))
+    have = {(r.scenario, r.planner): r for r in per_route.rows}
+    lines = [
+        f"Per route ({runs} runs each; successes / runs, collision events in brackets; all "
+        f"intervals in `{spec.id}_routes.md`):",
+        "",
+        "| route | group | " + " | ".join(methods) + " |",
+        "|---|---|" + "|".join("---" for _ in methods) + "|",
+    ]
+    for s in spec.scenarios:
+        cells = []
+        for m in methods:
+            r = have.get((s, m))
+            if r is None:
+                cells.append("-")
+                continue
+            k = round(r.succ.estimate * r.succ.n)
+            nc = r.metrics.get("NCOLL")
+            coll = "" if nc is None or nc.n == 0 else f" ({round(nc.estimate * nc.n)})"
+            cells.append(f"{k}/{r.succ.n}{coll}")
+        if any(c != "-" for c in cells):
+            lines.append(f"| {s} | {_label(spec, spec.group_of(s))} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
 
 
 #: The paper's claims the page opens with: (claim, table id, column, reference label, labels
@@ -228,7 +261,7 @@ def claims(
     return out
 
 
-def _trajectory_md(made: list[tuple[str, int, str, str]]) -> str:
+def _trajectory_md(made: list[tuple[str, int, str, str]], folder: str = "trajectories") -> str:
     if not made:
         return ""
     methods = list(dict.fromkeys(m for _, _, m, _ in made))
@@ -240,7 +273,7 @@ def _trajectory_md(made: list[tuple[str, int, str, str]]) -> str:
         cells = []
         for m in methods:
             f = next((f for s2, sd, m2, f in made if (s2, sd, m2) == (s, seed, m)), None)
-            cells.append(f"![{m}](trajectories/{f})" if f else "-")
+            cells.append(f"![{m}]({folder}/{f})" if f else "-")
         lines.append(f"| {s}, {seed} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
@@ -337,21 +370,94 @@ def _page(
     return "\n".join(head) + "\n" + "\n\n".join(sections) + "\n"
 
 
-def table_section(spec: TableSpec, md: str, verdicts: list[str], pairwise: bool) -> str:
-    """One table's section: the Markdown table, the agreement list and its files."""
-    sec = [f"## {spec.title}", "", md, ""]
+SECTION_MARK = "<!-- section: {} -->"
+"""The first line of a table's section: what :func:`splice_sections` finds it by."""
+
+
+def table_section(
+    spec: TableSpec,
+    md: str,
+    verdicts: list[str],
+    pairwise: bool,
+    extra: str = "",
+    built: str = "",
+) -> str:
+    """One table's section: the Markdown table, the agreement list, ``extra`` (per-route
+    rows, figures), its files and, for a table rebuilt on its own, ``built`` (how)."""
+    sec = [SECTION_MARK.format(spec.id), f"## {spec.title}", ""]
+    if built:
+        sec += [built, ""]
+    sec += [md, ""]
     if verdicts:
         sec += (
             ["Against the paper (paper value inside our 95 % interval = agrees):", ""]
             + [f"- {v}" for v in verdicts]
             + [""]
         )
+    if extra:
+        sec += [extra, ""]
     sec.append(
         f"Files: `{spec.id}.csv`, `{spec.id}.md`, `{spec.id}.tex`"
+        + (f", per route `{spec.id}_routes.md`" if spec.groups else "")
         + (f", paired tests against PathRL `{spec.id}_pairwise.md`" if pairwise else "")
         + "."
     )
     return "\n".join(sec)
+
+
+def _chunks(page: str) -> list[str]:
+    """The page cut before every ``## `` heading (a section mark stays with its heading)."""
+    lines = page.split("\n")
+    starts = [0]
+    for i, line in enumerate(lines):
+        if line.startswith("## ") and i > 0:
+            starts.append(i - 1 if lines[i - 1].startswith("<!-- section: ") else i)
+    starts = sorted(set(starts))
+    return ["\n".join(lines[a:b]) for a, b in zip(starts, [*starts[1:], len(lines)], strict=True)]
+
+
+def _section_of(chunk: str, table_id: str) -> bool:
+    """Whether ``chunk`` is table ``table_id``'s section (its mark, or its files line)."""
+    return SECTION_MARK.format(table_id) in chunk or (
+        "<!-- section: " not in chunk and f"`{table_id}.csv`" in chunk
+    )
+
+
+def splice_sections(
+    page: str, sections: dict[str, str], order: list[str], claim_lines: list[str]
+) -> str:
+    """``page`` with the sections of ``sections`` (table id -> section) replaced, or, when
+    the page has none, inserted after the section of the table before it in ``order`` (else
+    before *Speed robustness*, else at the end); and each claim of ``claim_lines`` replacing
+    the page's line of the same claim. Nothing else of the page changes."""
+    chunks = [c.rstrip("\n") for c in _chunks(page)] if page else []
+    for tid, sec in sections.items():
+        hit = next((i for i, c in enumerate(chunks) if _section_of(c, tid)), None)
+        if hit is not None:
+            chunks[hit] = sec
+            continue
+        before = order[: order.index(tid)] if tid in order else []
+        at = next(
+            (
+                i + 1
+                for i, c in reversed(list(enumerate(chunks)))
+                for b in before[-1:]
+                if _section_of(c, b)
+            ),
+            None,
+        )
+        if at is None:
+            at = next(
+                (i for i, c in enumerate(chunks) if c.startswith("## Speed robustness")),
+                len(chunks),
+            )
+        chunks.insert(at, sec)
+    out = "\n\n".join(chunks) + "\n"
+    for line in claim_lines:
+        head = line.split("**:", 1)[0] + "**:"
+        new_lines = [f"- {line}" if old.startswith(f"- {head}") else old for old in out.split("\n")]
+        out = "\n".join(new_lines)
+    return out
 
 
 def speed_section(speeds: tuple[float, ...], speed_eps: int, missing: list[str]) -> str:

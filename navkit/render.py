@@ -1,8 +1,11 @@
 """Rendering of scenarios and episodes (kept apart from the simulation, as HighwayEnv does).
 
-:func:`plot_episodes` draws the arena, static obstacles, agents' trajectories, the planned
-paths and the driven trajectories to a PNG. :func:`animate_episodes` writes an animated GIF
-(matplotlib's Pillow writer) so crowd motion can be watched.
+:func:`episode_figure` draws the arena, the occupancy grid of a map scene (free cells white,
+occupied :data:`OCCUPIED_GREY`, unknown :data:`UNKNOWN_GREY`), static obstacles, the global
+route of a routed episode (:data:`ROUTE_COLOUR`, dashed), agents' trajectories, the planned
+paths and the driven trajectories; :func:`plot_episodes` writes it to a PNG.
+:func:`animate_episodes` writes an animated GIF (matplotlib's Pillow writer) so crowd motion
+can be watched.
 """
 
 from __future__ import annotations
@@ -27,6 +30,39 @@ ROBOT_COLOURS = [
     "tab:cyan",
     "tab:red",
 ]
+OCCUPIED_GREY = 0.15
+"""Grey level (0 black, 1 white) of an occupied map cell."""
+UNKNOWN_GREY = 0.55
+"""Grey level of an unknown map cell (solid in the simulated world, drawn apart)."""
+ROUTE_COLOUR = "#e6ab02"
+"""Colour of the global route (dark yellow: apart from the robots' and the plans' colours)."""
+
+
+def _draw_map(ax: Any, scenario: Scenario) -> None:
+    """The occupancy grid of a map scene as an image of its cells (scene frame)."""
+    from navkit.maps import OCCUPIED, UNKNOWN
+
+    grid = scenario.occupancy_map()
+    if grid is None:
+        return
+    grey = np.ones(grid.cells.shape)
+    grey[grid.cells == OCCUPIED] = OCCUPIED_GREY
+    grey[grid.cells == UNKNOWN] = UNKNOWN_GREY
+    ax.imshow(
+        grey.T,  # cells[i, j]: i along x, j along y; imshow rows are y
+        origin="lower",
+        extent=(0.0, grid.width, 0.0, grid.height),
+        cmap="gray",
+        vmin=0.0,
+        vmax=1.0,
+        interpolation="nearest",
+        zorder=0,
+    )
+
+
+def _draw_route(ax: Any, route: np.ndarray | None) -> None:
+    if route is not None and len(route):
+        ax.plot(route[:, 0], route[:, 1], "--", color=ROUTE_COLOUR, lw=2.0, zorder=1, label="route")
 
 
 def _setup(scenario: Scenario) -> Any:
@@ -43,6 +79,7 @@ def _setup(scenario: Scenario) -> Any:
     ax.set_xlim(-0.2, w + 0.2)
     ax.set_ylim(-0.2, h + 0.2)
     ax.set_aspect("equal")
+    _draw_map(ax, scenario)
     ax.add_patch(Rectangle((0, 0), w, h, fill=False, lw=2 if scenario.walls else 0.5, ec="k"))
     for c in scenario.circles:
         ax.add_patch(Circle(c[:2], c[2], color="0.3"))
@@ -64,9 +101,21 @@ def plot_episodes(
     scenario: Scenario, episodes: list[Episode], path: str | Path, title: str | None = None
 ) -> None:
     """Draw ``episodes`` (one per robot) of ``scenario`` to the image file ``path``."""
+    import matplotlib.pyplot as plt
+
+    fig = episode_figure(scenario, episodes, title)
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def episode_figure(scenario: Scenario, episodes: list[Episode], title: str | None = None) -> Any:
+    """The matplotlib figure of ``episodes`` (one per robot) of ``scenario`` (the caller
+    closes it)."""
     from matplotlib.patches import Circle, Polygon
 
-    fig, ax, plt = _setup(scenario)
+    fig, ax, _plt = _setup(scenario)
+    for ep in episodes:
+        _draw_route(ax, ep.route)
     scene = episodes[0].scene if episodes else None
     if scene is not None and scene.agent_positions and len(scene.agent_radii):
         traj = np.array(scene.agent_positions)  # (T, N, 2)
@@ -98,8 +147,7 @@ def plot_episodes(
         title += f" - {outs}"
     ax.set_title(title or scenario.name, fontsize=9)
     fig.tight_layout()
-    fig.savefig(path)
-    plt.close(fig)
+    return fig
 
 
 def animate_episodes(
@@ -117,6 +165,7 @@ def animate_episodes(
     robot_patches = []
     trails = []
     for ep in episodes:
+        _draw_route(ax, ep.route)
         colour = ROBOT_COLOURS[ep.robot_index % len(ROBOT_COLOURS)]
         patch = Polygon(_robot_polygon(scenario, ep.states[0, :3]), fc=colour, alpha=0.8)
         ax.add_patch(patch)

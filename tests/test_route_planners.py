@@ -14,9 +14,18 @@ import pytest
 from navkit.planners.teb import TebPlanner
 
 from navkit.planning import PlannerContext
-from navkit.registry import make_planner, planner_ids
+from navkit.registry import follower_spec_for, make_follower, make_planner, planner_ids
 from navkit.scenarios import make_scenario
 from navkit.sim import Outcome, Simulation, run_episode
+
+
+def _run(sc: Any, spec: str, **kwargs: Any) -> Any:
+    """One robot's episode of planner ``spec``, with its own follower if it is a path
+    planner."""
+    planner = make_planner(spec)
+    f = follower_spec_for(planner, None)
+    follower = None if f == "none" else make_follower(f)
+    return run_episode(sc, planner, follower, record_scene=False, **kwargs)[0]
 
 
 def _count_ompl_route_plans(monkeypatch: pytest.MonkeyPatch) -> list[int]:
@@ -40,11 +49,11 @@ def test_teb_under_a_host_route_plans_no_route_of_its_own(
 ) -> None:
     calls = _count_ompl_route_plans(monkeypatch)
     sc = make_scenario("hall_route0", 0)
-    ep = run_episode(sc, make_planner(planner), record_scene=False, max_steps=20)[0]
+    ep = _run(sc, planner, max_steps=20)
     assert ep.route is not None
     assert calls[0] == 0
     # The same planner without the host's route plans its own (the counter counts).
-    run_episode(sc, make_planner(planner), record_scene=False, max_steps=5, route="none")
+    _run(sc, planner, max_steps=5, route="none")
     assert calls[0] >= 1
 
 
@@ -74,7 +83,7 @@ def test_teb_under_a_host_route_heads_for_the_route_not_the_subgoal() -> None:
 
 def test_straight_under_the_route_reaches_a_shipped_static_goal() -> None:
     sc = make_scenario("office_route1", 0)
-    ep = run_episode(sc, make_planner("straight"), record_scene=False)[0]
+    ep = _run(sc, "straight")
     assert ep.outcome is Outcome.SUCCESS
     assert ep.route is not None
     # Quality bound: the driven path is at most 25 % longer than the route.
@@ -87,7 +96,7 @@ def test_straight_under_the_route_reaches_a_shipped_static_goal() -> None:
 @pytest.mark.parametrize("planner", planner_ids())
 def test_every_planner_reaches_the_goal_under_the_route(planner: str) -> None:
     sc = make_scenario("hall_route0", 0)
-    ep = run_episode(sc, make_planner(planner), record_scene=False)[0]
+    ep = _run(sc, planner)
     assert ep.outcome is Outcome.SUCCESS, ep.outcome
     assert ep.route is not None
     driven = float(np.hypot(*np.diff(ep.states[:, :2], axis=0).T).sum())
@@ -104,6 +113,6 @@ def test_teb_follows_the_host_route_on_every_static_route(
     monkeypatch: pytest.MonkeyPatch, family: str
 ) -> None:
     calls = _count_ompl_route_plans(monkeypatch)
-    ep = run_episode(make_scenario(family, 0), make_planner("teb"), record_scene=False)[0]
+    ep = _run(make_scenario(family, 0), "teb")
     assert ep.outcome is Outcome.SUCCESS, ep.outcome
     assert calls[0] == 0
