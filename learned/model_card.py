@@ -1,36 +1,32 @@
-"""Model cards of the shipped checkpoints, and the held-out evaluation of a PathRL checkpoint.
+"""Model cards of the learned models (PathRL, PPO, SAC, PSD): one renderer, one evaluation.
 
-A card has the usual sections (model details, intended use, training procedure with the exact
-command, evaluation on the test seeds with intervals, limitations and known failure modes)
-and is rendered from two files beside the checkpoint:
+A card has the usual sections (model details, intended use, training procedure with the
+command that makes the model, evaluation on the test seeds with intervals, limitations and
+known failure modes) and is rendered from two files of the model folder
+(:mod:`navkit.learned.model_store`):
 
-* its **metadata**, which the planner itself reads (PathRL: ``<name>.json``, the env config,
-  observation/action layout and training command; velocity policies: ``env_config.json``,
-  the env config, layout and the run's own record of seed, env steps, gradient steps and wall
-  time), and
-* its **card record** (PathRL: ``<name>.card.json``; velocity policies: ``card.json``): what
-  the run recorded that the planner does not need (training state when shipped, promotions,
-  periodic evaluations, the resolved training config) and the held-out evaluations, plus the
-  card's prose (summary, how the checkpoint was chosen, limitations).
+* ``metadata.json``, which the planner itself reads (algorithm, env config, layout) and which
+  records how the weights were made (command, config hash, seed, env steps, wall time, git
+  commit), and
+* ``card.json``, the card record: the command that makes the model from scratch, what the run
+  recorded that the planner does not need (curriculum promotions, periodic evaluations, the
+  resolved training config), the held-out evaluations and the card's prose.
 
-The card record is separate so that re-rendering a card never changes the files the
-checkpoint's hash covers (``checkpoint_hash``: weights and metadata), which key every stored
-evaluation episode.
+The card record is separate so that re-rendering a card never changes the files the model's
+hash covers (weights and metadata), which key every stored evaluation episode.
+
+The held-out evaluation (:func:`navkit.learned.heldout.evaluate`) runs through the
+evaluation harness on the test seeds of the seed plan and aggregates as the report's tables
+do: SUCC with its Wilson interval, CUR, LEN, TIME and delta-theta over successful episodes.
 
 ::
 
-    python -m navkit.learned.model_card --render all        # every shipped card
-    python -m navkit.learned.model_card --render pathrl_default
-    python -m navkit.learned.model_card CHECKPOINT --families static16 static24 dyn4x4 \\
-        --episodes 200 [--first-seed 200] [--out results.json]
-    python -m navkit.learned.model_card CHECKPOINT --results results.json --ship NAME \\
-        --run-dir RUN --command "navkit train pathrl ..."
-
-The evaluation runs the ``pathrl`` planner with its own follower through
-:func:`navkit.sim.run_episode` on scenario seeds ``first_seed .. first_seed + episodes - 1``
-of each family (training uses seeds >= 10 000, periodic evaluation during training 5 000 -
-5 999, so the test seeds 0-199 are held out) and reports the paper's metrics from
-:func:`navkit.metrics.episode_metrics`.
+    python -m navkit.learned.model_card render all            # every shipped card
+    python -m navkit.learned.model_card render pathrl/default
+    python -m navkit.learned.model_card evaluate pathrl/sensor-frames \\
+        --families static16 static24 dyn4x4 --episodes 200 [--workers 2] [--out results.json]
+    python -m navkit.learned.model_card ship RUN/final --name pathrl/my-model \\
+        --results results.json --command "navkit train pathrl --config my-model" [--notes N.md]
 """
 
 from __future__ import annotations
@@ -38,148 +34,187 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import shutil
+import sys
+import time
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-#: The paper's SUCC (Table I) on static16 and 4 obstacles + 4 pedestrians, per planner id.
-PAPER_SUCC = {
-    "pathrl": {"static16": 0.985, "dyn4x4": 0.889},
-    "ppo": {"static16": 0.979, "dyn4x4": 0.850},
-    "sac": {"static16": 0.972, "dyn4x4": 0.889},
-    "psd": {"static16": 0.975, "dyn4x4": 0.911},
+from navkit.learned.model_store import (
+    ALGORITHMS,
+    CARD_FILE,
+    CARD_RECORD_FILE,
+    DEFAULT_NAME,
+    METADATA_FILE,
+    STORE_ROOT,
+    WEIGHTS_FILE,
+    CheckpointError,
+    ModelMetadata,
+    model_folder,
+    read_json_object,
+    read_metadata,
+    shipped_models,
+)
+
+from navkit.config import ConfigError
+
+TITLES = {
+    "pathrl": "PathRL policy",
+    "ppo": "PPO velocity baseline (Chen et al. 2020 style)",
+    "sac": "SAC velocity baseline (Haarnoja et al. 2018)",
+    "psd": "PSD velocity baseline (Yao et al. 2021 style: PPO with a pedestrian map)",
 }
+PAPER_FAMILIES = ("static16", "dyn4x4")
+"""The families whose paper SUCC (Table I) a card puts beside its own."""
 
-Z95 = 1.959963984540054
-"""Two-sided 95 % standard normal quantile (Wilson intervals)."""
+INTENDED_USE = (
+    "Research and comparison in navkit's simulator: the scenario families and scene files of "
+    "`navkit.scenarios`, the robot of `navkit.robot` (0.3 m x 0.2 m footprint, 0.2 m "
+    "wheelbase) and the sensors of `navkit.sensing` (180° laser, 84 x 84 costmap). It was "
+    "trained and evaluated only there, on one training seed; it is not validated for a real "
+    "robot, other sensors, other robot geometry or speeds far from its training speed."
+)
+
+EVAL_DESCRIPTION = (
+    "Through the evaluation harness (`navkit.evaluation.harness`, the runner of `navkit "
+    "compare` and `make reports`): the planner with its own follower, deterministic actions, "
+    "the first N test seeds of the seed plan (`navkit.seeds`, seeds 0..N-1) of each family, "
+    "each robot of a multi-robot scene one episode. Aggregated as the report's tables "
+    "(`navkit.evaluation.tables`): SUCC with its Wilson 95 % interval; CUR, LEN, TIME and "
+    "delta-theta are means over the successful episodes, the collision rate over all, with "
+    "bootstrap 95 % intervals where the card holds the episodes' values."
+)
 
 
-def wilson(p: float, n: float) -> tuple[float, float]:
-    """Wilson score 95 % interval of a success rate ``p`` over ``n`` trials."""
-    if n <= 0 or not math.isfinite(p):
-        return (math.nan, math.nan)
-    z2 = Z95 * Z95
-    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
-    half = Z95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+def planner_spec(name: str) -> str:
+    """The planner spec of shipped model ``<algorithm>/<name>`` (``pathrl/default`` is
+    ``pathrl``, ``pathrl/sensor-frames`` is ``pathrl:checkpoint=sensor-frames``)."""
+    algo, _, short = name.partition("/")
+    return algo if short == DEFAULT_NAME else f"{algo}:checkpoint={short}"
 
 
-# -- evaluation ----------------------------------------------------------------------------
+def paper_succ(algorithm: str) -> dict[str, float]:
+    """The paper's SUCC (Table I) of ``algorithm`` on :data:`PAPER_FAMILIES`."""
+    from navkit.evaluation.report_paper import METHODS, PAPER_TABLE1
 
-
-def evaluate(
-    checkpoint: str,
-    families: list[str],
-    episodes: int,
-    first_seed: int = 0,
-    speed: float = 0.0,
-    options: dict[str, str] | None = None,
-) -> dict[str, dict[str, float]]:
-    """Per family: SUCC, CUR, LEN, TIME, delta_theta, collision, timeout, latency (the card's
-    keys; CUR and delta_theta average over all episodes, ``CUR_succ`` and
-    ``delta_theta_succ`` over successful ones, see :func:`navkit.heldout.summarise`).
-    ``options``: further ``pathrl`` planner options (e.g. ``{"shield": "true"}``)."""
-    from navkit.learned.pathrl_planner import PathRLPlanner
-
-    from navkit import heldout
-
-    planner = PathRLPlanner(checkpoint=checkpoint, speed=speed, **(options or {}))
-    res = heldout.evaluate(planner, families, episodes, first_seed, planner_id="pathrl")
+    label = next((k for k, v in METHODS.items() if v == algorithm), None)
     return {
-        fam: {
-            "episodes": r["episodes"],
-            "SUCC": r["SUCC"],
-            "CUR": r["CUR_all"],
-            "LEN": r["LEN"],
-            "TIME": r["TIME"],
-            "delta_theta": r["DTHETA_all"],
-            "CUR_succ": r["CUR"],
-            "delta_theta_succ": r["DTHETA"],
-            "collision": r["COLL"],
-            "timeout": r["TIMEOUT"],
-            "latency_mean_ms": r["latency_ms"],
-            "wall_s": r["wall_s"],
-        }
-        for fam, r in res.items()
+        f: PAPER_TABLE1[(f, label)]["SUCC"] for f in PAPER_FAMILIES if (f, label) in PAPER_TABLE1
     }
 
 
-def table(results: dict[str, dict[str, float]]) -> str:
-    """Markdown table of :func:`evaluate`'s results (PathRL keys) or of
-    :func:`navkit.learned.velocity_planners` results (velocity keys): SUCC with its Wilson
-    95 % interval, the outcome rates, and the path metrics over successful and over all
-    episodes."""
-    head = (
-        "| family | episodes | SUCC | SUCC 95 % interval | collision | timeout "
-        "| CUR [1/m], successful | delta-theta [rad], successful | LEN [m] | TIME [s] "
-        "| CUR [1/m], all | delta-theta [rad], all |\n"
-        "|---|---|---|---|---|---|---|---|---|---|---|---|\n"
-    )
-    latency = any("latency_ms" in r for r in results.values())
-    if latency:
-        head = head.replace(" |\n|---", " | latency [ms] |\n|---|---", 1)
-    rows = []
-    for fam, r in results.items():
-        n = float(r.get("episodes", 0))
-        succ = float(r["SUCC"])
-        lo, hi = wilson(succ, n)
-        rows.append(
-            f"| {fam} | {n:.0f} | {_fmt(succ)} | [{_fmt(lo)}, {_fmt(hi)}] | "
-            f"{_fmt(_pick(r, 'collision', 'COLL'))} | {_fmt(_pick(r, 'timeout', 'TIMEOUT'))} | "
-            f"{_fmt(_succ_metric(r, 'CUR'))} | {_fmt(_succ_metric(r, 'DTHETA'), 4)} | "
-            f"{_fmt(r.get('LEN'), 2)} | {_fmt(r.get('TIME'), 2)} | "
-            f"{_fmt(_all_metric(r, 'CUR'))} | {_fmt(_all_metric(r, 'DTHETA'), 4)} |"
-            + (f" {_fmt(r.get('latency_ms'), 2)} |" if latency else "")
-        )
-    return head + "\n".join(rows) + "\n"
-
-
-def _pick(r: dict[str, Any], *keys: str) -> Any:
-    for k in keys:
-        if k in r:
-            return r[k]
-    return None
-
-
-def _succ_metric(r: dict[str, Any], what: str) -> Any:
-    """CUR / delta-theta over successful episodes: PathRL keys ``CUR_succ`` /
-    ``delta_theta_succ``, velocity keys ``CUR`` / ``DTHETA``."""
-    if "SUCC" in r and "COLL" in r:  # velocity results
-        return r.get("CUR" if what == "CUR" else "DTHETA")
-    return r.get("CUR_succ" if what == "CUR" else "delta_theta_succ")
-
-
-def _all_metric(r: dict[str, Any], what: str) -> Any:
-    if "SUCC" in r and "COLL" in r:
-        return r.get("CUR_all" if what == "CUR" else "DTHETA_all")
-    return r.get("CUR" if what == "CUR" else "delta_theta")
+# -- results table -------------------------------------------------------------------------
 
 
 def _fmt(x: Any, nd: int = 3) -> str:
     if x is None:
         return "n/a"
+    if isinstance(x, bool):
+        return str(x)
     if isinstance(x, int | float):
         v = float(x)
         return "n/a" if not math.isfinite(v) else f"{v:.{nd}f}"
     return str(x)
 
 
+def _cell(r: dict[str, Any], key: str, nd: int = 3) -> str:
+    """``value [low, high]`` where the record has the interval, else the value."""
+    v = r.get(key)
+    lo, hi = r.get(f"{key}_low"), r.get(f"{key}_high")
+    if lo is None or hi is None:
+        return _fmt(v, nd)
+    return f"{_fmt(v, nd)} [{_fmt(lo, nd)}, {_fmt(hi, nd)}]"
+
+
+def results_table(results: dict[str, dict[str, Any]]) -> str:
+    """Markdown table of held-out results (:func:`navkit.learned.heldout.evaluate` records)."""
+    latency = any(r.get("latency_mean_ms") is not None for r in results.values())
+    head = (
+        "| family | episodes | SUCC [95 % interval] | collision | CUR [1/m] | LEN [m] "
+        "| TIME [s] | delta-theta [rad] |" + (" latency [ms] |" if latency else "") + "\n"
+        "|---|---|---|---|---|---|---|---|" + ("---|" if latency else "") + "\n"
+    )
+    rows = []
+    for fam, r in results.items():
+        rows.append(
+            f"| {fam} | {int(r.get('n', 0))} | {_cell(r, 'succ')} | {_cell(r, 'collision')} | "
+            f"{_cell(r, 'cur')} | {_cell(r, 'len', 2)} | {_cell(r, 'time', 2)} | "
+            f"{_cell(r, 'dtheta', 4)} |"
+            + (f" {_fmt(r.get('latency_mean_ms'), 2)} |" if latency else "")
+        )
+    return head + "\n".join(rows) + "\n"
+
+
 # -- rendering -----------------------------------------------------------------------------
 
 
-def _layout_line(layout: dict[str, Any]) -> str:
-    """Observation and action shapes from either metadata layout (PathRL's
-    ``{"observation": {...}, "action": [...]}`` or the velocity policies' flat one)."""
-    obs = layout.get("observation")
-    if obs is None:
-        obs = {k: v for k, v in layout.items() if k in ("costmap", "goal", "pedestrian_map")}
-        obs = {k: v for k, v in obs.items() if isinstance(v, list)}
-    parts = [f"`{k}` {tuple(v)}" for k, v in obs.items()]
-    return f"observation {', '.join(parts) or 'n/a'}; action {tuple(layout.get('action', ()))}"
+def _layout_line(meta: ModelMetadata) -> str:
+    parts = [f"`{k}` {tuple(v)}" for k, v in meta.observation_shapes.items()]
+    return f"observation {', '.join(parts) or 'n/a'}; action {tuple(meta.action_shape)}"
+
+
+def model_details(meta: ModelMetadata) -> list[str]:
+    """Model-details lines from the metadata (algorithm, action, env settings, follower)."""
+    env = meta.env
+    if meta.algorithm == "pathrl":
+        return [
+            f"Algorithm: SAC (`{meta.model_class}`, `navkit.learned.sac`) whose action is three "
+            "lateral offsets of a cubic Bézier path's control points (`navkit.learned.bezier`); "
+            "each path goes to a follower.",
+            f"Action map `{env.get('action_map')}`; frames `{env.get('frames')}`; path speed "
+            f"{env.get('speed')} m/s; path extension `{env.get('path_extension', 'straight')}`; "
+            f"steering observed: {env.get('observe_steering', False)}.",
+            f"Follower: `{meta.follower or env.get('follower')}` (the planner's own; "
+            "`--follower` overrides it)."
+            + (f" {meta.follower_note}" if meta.follower_note else ""),
+        ]
+    return [
+        f"Algorithm: {TITLES.get(meta.algorithm, meta.algorithm)} (`{meta.model_class}`); "
+        "outputs (v, front-wheel angle) every 0.1 s directly (no follower), on "
+        "`navkit/Velocity-v0` (`navkit.learned.velocity_env`) with the lean PathRL extractor.",
+        f"Maximum speed {float(env.get('max_speed', 0.6)):g} m/s; pedestrian map: "
+        f"{bool(env.get('pedestrian_map', False))}.",
+    ]
+
+
+def provenance_facts(meta: ModelMetadata) -> list[str]:
+    """What ``metadata.json`` records of how the weights were made."""
+    wall = meta.wall_time_s
+    facts = [f"The command that made these weights: `{meta.command}`."] if meta.command else []
+    facts.append(
+        f"Seed {meta.seed}; {_int(meta.env_steps)} env steps"
+        + (" (options: one per path)" if meta.algorithm == "pathrl" else "")
+        + (f"; {wall:,.0f} s ({wall / 60:.0f} min) of training" if wall is not None else "")
+        + (f"; git commit `{meta.git_commit[:12]}`" if meta.git_commit else "")
+        + (f"; config hash `{meta.config_hash}`" if meta.config_hash else "")
+        + "."
+    )
+    tr = meta.training
+    chain = tr.get("chain", [])
+    if tr.get("gradient_steps") is not None:
+        last = " (the last run's counter)" if chain else ""
+        facts.append(f"Gradient steps{last}: {_int(tr['gradient_steps'])}.")
+    if chain:
+        earlier = [
+            f"  - `{seg.get('command')}`: {_int(seg.get('env_steps'))} env steps, "
+            f"{float(seg.get('wall_time_s') or math.nan):,.0f} s"
+            for seg in chain
+        ]
+        facts.append(
+            "A chain of runs, each started from the one before (`--init-from`); the env steps "
+            "and wall time above count all of them. The earlier runs:\n" + "\n".join(earlier)
+        )
+    return facts
+
+
+def _int(x: Any) -> str:
+    return "?" if x is None else f"{int(x):,}"
 
 
 def _periodic_table(evals: list[dict[str, Any]]) -> list[str]:
-    """Periodic held-out evaluations during training, one row per evaluation and the
-    success / collision (/ time-out, where recorded) of each family in columns."""
+    """Periodic evaluations during training, one row per evaluation and the success /
+    collision (/ time-out, where recorded) of each family in columns."""
     fams = list(dict.fromkeys(f for e in evals for f in e.get("results", {})))
     if not fams:
         return []
@@ -203,22 +238,20 @@ def _periodic_table(evals: list[dict[str, Any]]) -> list[str]:
     return lines
 
 
-def _evaluation_section(card: dict[str, Any], planner: str) -> list[str]:
+def _evaluation_section(card: dict[str, Any], algorithm: str) -> list[str]:
     out: list[str] = []
     for block in card.get("evaluations", []):
         out += [f"### {block['title']}", ""]
         if block.get("command"):
             out += ["```bash", block["command"], "```", ""]
-        if block.get("description"):
-            out += [block["description"], ""]
-        out += [table(block["results"]).rstrip("\n"), ""]
+        out += [block.get("description") or EVAL_DESCRIPTION, ""]
+        out += [results_table(block["results"]).rstrip("\n"), ""]
     main = next(iter(card.get("evaluations", [])), None)
-    paper = PAPER_SUCC.get(planner, {})
+    paper = paper_succ(algorithm)
     if main is not None and paper:
-        at = card.get("paper_note", "")
-        out += [f"Paper (Table I) vs this model, SUCC{at}:", ""]
+        out += [f"Paper (Table I) vs this model, SUCC{card.get('paper_note', '')}:", ""]
         for fam, p in paper.items():
-            ours = main["results"].get(fam, {}).get("SUCC")
+            ours = main["results"].get(fam, {}).get("succ")
             out.append(f"- {fam}: paper {p:.3f}, ours {_fmt(ours)}")
         out.append("")
     if card.get("evaluation_notes"):
@@ -226,26 +259,30 @@ def _evaluation_section(card: dict[str, Any], planner: str) -> list[str]:
     return out
 
 
-def render(meta: dict[str, Any], card: dict[str, Any]) -> str:
-    """The card (Markdown) from a checkpoint's metadata and its card record."""
-    planner = card["planner"]
-    spec = card.get("spec", planner)
-    lines = [f"# {card['title']}", ""]
+def render(name: str, meta: ModelMetadata, card: dict[str, Any]) -> str:
+    """The card (Markdown) of model ``name`` from its metadata and its card record."""
+    spec = planner_spec(name)
+    lines = [f"# `{name}`: {card.get('title') or TITLES.get(meta.algorithm, meta.algorithm)}", ""]
     if card.get("summary"):
         lines += [card["summary"].strip(), ""]
     lines += ["## Model details", ""]
     lines += [f"- Planner spec: `{spec}` (`navkit run --planner {spec} ...`)."]
-    lines += [f"- {d}" for d in card.get("details", [])]
-    if meta.get("layout"):
-        lines.append(f"- Inputs and outputs: {_layout_line(meta['layout'])}.")
-    if card.get("files"):
-        lines.append(f"- Files: {card['files']}")
+    lines += [f"- {d}" for d in model_details(meta)]
+    lines.append(f"- Inputs and outputs: {_layout_line(meta)}.")
+    lines.append(
+        f"- Files: `{WEIGHTS_FILE}` (stable-baselines3 weights), `{METADATA_FILE}` (what the "
+        "planner reads: algorithm, env config, observation and action layout; and how the "
+        f"weights were made), `{CARD_RECORD_FILE}` (this card's record)."
+    )
     lines += ["", "## Intended use", "", card.get("intended_use", INTENDED_USE).strip(), ""]
     lines += ["## Training procedure", ""]
     tr = card.get("training", {})
     if tr.get("command"):
+        lines += ["The command that makes this model from scratch:", ""]
         lines += ["```bash", tr["command"], "```", ""]
-    lines += [f"- {b}" for b in tr.get("facts", [])]
+    if tr.get("provenance_note"):
+        lines += [tr["provenance_note"].strip(), ""]
+    lines += [f"- {b}" for b in provenance_facts(meta) + list(tr.get("facts", []))]
     promos = tr.get("promotions")
     if promos is not None:
         if promos:
@@ -261,13 +298,13 @@ def render(meta: dict[str, Any], card: dict[str, Any]) -> str:
     if evals:
         lines += [
             "",
-            f"Periodic held-out evaluation during training ({tr.get('periodic_note', '')}"
+            f"Periodic evaluation during training ({tr.get('periodic_note', '')}"
             "deterministic actions):",
             "",
             *_periodic_table(evals),
         ]
     lines += ["", "## Evaluation", ""]
-    lines += _evaluation_section(card, planner)
+    lines += _evaluation_section(card, meta.algorithm)
     lines += ["## Limitations and known failure modes", ""]
     lims = card.get("limitations", [])
     lines += [f"- {x}" for x in lims] if lims else ["- None recorded beyond the numbers above."]
@@ -278,209 +315,146 @@ def render(meta: dict[str, Any], card: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-INTENDED_USE = (
-    "Research and comparison in navkit's simulator: the scenario families and scene files of "
-    "`navkit.scenarios`, the robot of `navkit.robot` (0.3 m x 0.2 m footprint, 0.2 m "
-    "wheelbase) and the sensors of `navkit.sensing` (180° laser, 84 x 84 costmap). It was "
-    "trained and evaluated only there, on one training seed; it is not validated for a real "
-    "robot, other sensors, other robot geometry or speeds far from its training speed."
-)
+def model_name(folder: Path) -> str:
+    """``<algorithm>/<name>`` of a model folder (its last two path parts)."""
+    return f"{folder.parent.name}/{folder.name}"
 
 
-# -- PathRL cards --------------------------------------------------------------------------
-
-
-def card_record_path(checkpoint: Path) -> Path:
-    """The card record beside a PathRL checkpoint ``<name>.zip``: ``<name>.card.json``."""
-    return checkpoint.with_suffix(".card.json")
-
-
-def render_pathrl(name: str, checkpoint_dir: Path | None = None) -> Path:
-    """Render ``<name>.md`` from ``<name>.json`` and ``<name>.card.json``."""
-    from navkit.learned.pathrl_planner import CHECKPOINT_DIR
-
-    d = checkpoint_dir or CHECKPOINT_DIR
-    meta = json.loads((d / f"{name}.json").read_text())
-    card = json.loads(card_record_path(d / f"{name}.zip").read_text())
-    out = d / f"{name}.md"
-    out.write_text(render(meta, card))
+def render_folder(folder: Path) -> Path:
+    """Re-render ``folder/MODEL_CARD.md`` from ``metadata.json`` and ``card.json``."""
+    name = model_name(folder)
+    meta = read_metadata(folder, name)
+    card = read_json_object(folder / CARD_RECORD_FILE, name, "card record")
+    out = folder / CARD_FILE
+    out.write_text(render(name, meta, card))
     return out
 
 
-def render_all() -> list[Path]:
-    """Re-render every shipped card (PathRL and velocity) from its records."""
-    from navkit.learned.pathrl_planner import CHECKPOINT_DIR
-    from navkit.learned.velocity_card import render_folder
-
-    done = [render_pathrl(p.name[: -len(".card.json")]) for p in CHECKPOINT_DIR.glob("*.card.json")]
-    done += [render_folder(p.parent) for p in sorted(CHECKPOINT_DIR.glob("*/card.json"))]
-    return sorted(done)
+def render_all(root: Path | None = None) -> list[Path]:
+    """Re-render every card under ``root`` (default: the shipped models)."""
+    base = root or STORE_ROOT
+    return [render_folder(base / n) for n in shipped_models(base)]
 
 
-def pathrl_details(env: dict[str, Any], follower: str | None = None) -> list[str]:
-    """Model-details lines of a PathRL checkpoint from its env config."""
-    return [
-        "Algorithm: SAC (shared lean encoder, `navkit.learned.sac`) whose action is three "
-        "lateral offsets of a cubic Bézier path's control points (`navkit.learned.bezier`); "
-        "each path goes to a follower.",
-        f"Action map `{env.get('action_map')}`; frames `{env.get('frames')}`; path speed "
-        f"{env.get('speed')} m/s; path extension `{env.get('path_extension', 'straight')}`; "
-        f"steering observed: {env.get('observe_steering', False)}.",
-        f"Follower: `{follower or env.get('follower')}` (the planner's own; "
-        "`--follower` overrides it).",
-    ]
+# -- shipping --------------------------------------------------------------------------------
 
 
 def ship(
-    run_dir: str | Path,
-    model: str | Path,
+    source: Path,
     name: str,
+    results: dict[str, dict[str, Any]],
     command: str,
-    results: dict[str, dict[str, float]],
-    notes: str = "",
+    *,
+    summary: str = "",
+    evaluation_command: str = "",
+    root: Path | None = None,
 ) -> Path:
-    """Copy ``model`` into ``learned/checkpoints/<name>.zip`` with its metadata JSON, its card
-    record ``<name>.card.json`` built from the run folder (config, state, curriculum, periodic
-    evaluations) and ``results``, and the card ``<name>.md`` rendered from both."""
-    import shutil
-
-    import yaml
-    from navkit.learned.pathrl_env import PathRLEnvConfig
-    from navkit.learned.pathrl_planner import CHECKPOINT_DIR, write_metadata
-
-    from navkit.config import from_mapping
-
-    run = Path(run_dir)
-    cfg = yaml.safe_load((run / "config.yaml").read_text())
-    run_state_p = run / "checkpoint" / "state.json"
-    run_state = json.loads(run_state_p.read_text()) if run_state_p.exists() else {}
-    snap_p = Path(model).parent / "state.json"  # a snapshot carries its own training state
-    snap_state = json.loads(snap_p.read_text()) if snap_p.exists() else {}
-    snapshot = bool(snap_state) and snap_state.get("num_timesteps") != run_state.get(
-        "num_timesteps"
-    )
-    state = snap_state if snapshot else run_state
-    best_p = Path(model).parent / "eval.json"
-    best = json.loads(best_p.read_text()) if best_p.exists() else {}
-    dst = CHECKPOINT_DIR / f"{name}.zip"
-    CHECKPOINT_DIR.mkdir(exist_ok=True)
-    shutil.copyfile(model, dst)
-    env_cfg = from_mapping(PathRLEnvConfig, cfg["env"], "env")
-    meta_p = write_metadata(
-        dst,
-        env_cfg,
-        {"training": {"command": command, "seed": cfg.get("seed"), "checkpoint_eval": best}},
-    )
-    facts = [
-        f"Seed: {cfg.get('seed')}.",
-        f"Run length when shipped: {state.get('num_timesteps', '?')} env steps (options), "
-        f"{state.get('n_updates', '?')} gradient steps, "
-        f"{state.get('wall_time', float('nan')):.0f} s wall time.",
-    ]
-    if best:
-        facts.append(
-            f"The run's best model by its periodic held-out evaluation: "
-            f"{best.get('env_steps', '?')} env steps, {best.get('wall_time', float('nan')):.0f} s "
-            f"of training, stage {best.get('stage', '?')}."
+    """Install the model folder ``source`` (``model.zip`` + ``metadata.json``, as
+    ``navkit train`` writes it) as ``name`` with a card record holding ``command`` (the one
+    that makes it from scratch), the held-out ``results`` and ``summary``; render the card."""
+    meta = read_metadata(source, name)
+    if meta.algorithm != name.partition("/")[0]:
+        raise CheckpointError(
+            f"ship: {source} holds a {meta.algorithm!r} model, not one for {name!r}"
         )
-    elif snapshot:
-        facts.append(
-            "This is a snapshot of the run's checkpoint taken during training; the run went on "
-            f"to {run_state.get('num_timesteps', '?')} env steps, "
-            f"{run_state.get('wall_time', float('nan')):.0f} s."
-        )
-    else:
-        facts.append("This is the run's checkpoint when it was stopped.")
+    dst = model_folder(name, root)
+    dst.mkdir(parents=True, exist_ok=True)
+    for f in (WEIGHTS_FILE, METADATA_FILE):
+        shutil.copyfile(source / f, dst / f)
     card = {
-        "title": f"PathRL policy `{name}`",
-        "planner": "pathrl",
-        "spec": "pathrl" if name == "pathrl_default" else f"pathrl:checkpoint={name[7:]}",
-        "summary": notes,
-        "details": pathrl_details(json.loads(meta_p.read_text())["env"]),
-        "training": {
-            "command": command,
-            "facts": facts,
-            "promotions": [
-                f"{p.get('from', '?')} -> {p.get('to', '?')} at {p.get('env_steps', '?')} env steps"
-                for p in state.get("promotions", [])
-            ],
-            "periodic_evaluations": state.get("evals", []),
-            "periodic_note": "seeds 5000+, 20 episodes per family, ",
-            "config_yaml": yaml.safe_dump(cfg, sort_keys=False),
-        },
+        "title": TITLES.get(meta.algorithm, meta.algorithm),
+        "summary": summary,
+        "training": {"command": command},
         "evaluations": [
             {
-                "title": "Test seeds 0..N-1",
-                "command": f"python -m navkit.learned.model_card {dst.name}",
+                "title": "Test seeds",
+                "command": evaluation_command
+                or f"python -m navkit.learned.model_card evaluate {name} --families "
+                + " ".join(results)
+                + f" --episodes {max((int(r.get('n', 0)) for r in results.values()), default=0)}",
                 "results": results,
             }
         ],
     }
-    card_record_path(dst).write_text(json.dumps(card, indent=1) + "\n")
-    render_pathrl(name, CHECKPOINT_DIR)
+    (dst / CARD_RECORD_FILE).write_text(json.dumps(card, indent=1) + "\n")
+    render_folder(dst)
     return dst
 
 
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m navkit.learned.model_card", description=__doc__.splitlines()[0]
+# -- command line ----------------------------------------------------------------------------
+
+
+def _known(root: Path | None = None) -> list[str]:
+    return shipped_models(root)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    from navkit.learned import heldout
+
+    doc = __doc__ or ""
+    p = argparse.ArgumentParser(prog="python -m navkit.learned.model_card", description=doc)
+    sub = p.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("render", help="re-render shipped cards from their records")
+    r.add_argument("names", nargs="+", help="'all' or model names (pathrl/default ...)")
+    e = sub.add_parser("evaluate", help="held-out evaluation through the harness")
+    e.add_argument("model", help="a shipped model name, or a planner spec (pathrl:shield=true)")
+    e.add_argument("--families", nargs="+", default=["static16"])
+    e.add_argument("--episodes", type=int, default=200)
+    e.add_argument(
+        "--first-seed", type=int, default=0, help="offset in the test split (200: seeds 200..)"
     )
-    p.add_argument("checkpoint", nargs="?")
-    p.add_argument("--render", metavar="NAME", help="re-render a shipped card, or 'all'")
-    p.add_argument("--families", nargs="+", default=["static16"])
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument("--first-seed", type=int, default=0)
-    p.add_argument("--speed", type=float, default=0.0)
-    p.add_argument(
-        "--options",
-        default="",
-        help="further pathrl planner options, as in a planner spec: shield=true,shield_margin=0.1",
-    )
-    p.add_argument("--out", default=None)
-    p.add_argument(
-        "--results",
-        default=None,
-        help="reuse evaluation results (JSON written by --out, merged in order) instead of "
-        "evaluating again; several files separated by commas",
-    )
-    p.add_argument("--ship", metavar="NAME", default=None, help="install as NAME with a card")
-    p.add_argument("--run-dir", default=None, help="the training run folder (with --ship)")
-    p.add_argument("--command", default="", help="the training command (with --ship)")
-    p.add_argument("--notes", default=None, help="Markdown file: the card's summary")
+    e.add_argument("--workers", type=int, default=0, help="harness workers (0: this process)")
+    e.add_argument("--store", default=None, help="keep the episodes in this store (resumable)")
+    e.add_argument("--out", default=None, help="write the results as JSON here")
+    s = sub.add_parser("ship", help="install a trained model folder with its card")
+    s.add_argument("source", type=Path, help="the model folder (model.zip + metadata.json)")
+    s.add_argument("--name", required=True, help="<algorithm>/<name>, e.g. pathrl/my-model")
+    s.add_argument("--results", required=True, type=Path, help="JSON written by evaluate --out")
+    s.add_argument("--command", required=True, help="the command that makes it from scratch")
+    s.add_argument("--notes", type=Path, default=None, help="Markdown file: the card's summary")
     a = p.parse_args(argv)
-    if a.render:
-        from navkit.learned.pathrl_planner import CHECKPOINT_DIR
-
-        if a.render != "all" and not card_record_path(CHECKPOINT_DIR / f"{a.render}.zip").is_file():
-            names = sorted(q.name[: -len(".card.json")] for q in CHECKPOINT_DIR.glob("*.card.json"))
-            p.error(f"--render: no card record for {a.render!r}; known: {names} or 'all'")
-        done = render_all() if a.render == "all" else [render_pathrl(a.render)]
-        for path in done:
-            print(f"rendered {path.parent.name}/{path.name}")
-        return 0
-    if not a.checkpoint:
-        p.error("give a CHECKPOINT (or --render NAME)")
-    if a.ship and not a.run_dir:
-        p.error("--ship needs --run-dir (the training run folder)")
-    if a.results:
-        res: dict[str, dict[str, float]] = {}
-        for f in a.results.split(","):
-            if not Path(f).is_file():
-                p.error(f"--results: no file {f}")
-            res.update(json.loads(Path(f).read_text()))
-    else:
-        from navkit.registry import parse_spec
-
-        _, options = parse_spec(f"pathrl:{a.options}" if a.options else "pathrl")
-        res = evaluate(a.checkpoint, a.families, a.episodes, a.first_seed, a.speed, options)
-    print(table(res))
-    if a.out:
-        Path(a.out).write_text(json.dumps(res, indent=1))
-    if a.ship:
-        notes = Path(a.notes).read_text() if a.notes else ""
-        dst = ship(a.run_dir, a.checkpoint, a.ship, a.command, res, notes)
+    try:
+        if a.command == "render":
+            if a.names == ["all"]:
+                done = render_all()
+            else:
+                unknown = [n for n in a.names if n not in _known()]
+                if unknown:
+                    p.error(f"render: no shipped model {unknown}; known: {_known()} or 'all'")
+                done = [render_folder(STORE_ROOT / n) for n in a.names]
+            for path in done:
+                print(f"rendered {model_name(path.parent)}/{path.name}")
+            return 0
+        if a.command == "evaluate":
+            spec = planner_spec(a.model) if a.model in _known() else a.model
+            if spec.partition(":")[0] not in ALGORITHMS:
+                p.error(f"evaluate: {a.model!r} is neither a shipped model nor a learned planner")
+            t0 = time.perf_counter()
+            res = heldout.evaluate(
+                spec,
+                a.families,
+                a.episodes,
+                start=a.first_seed,
+                workers=a.workers,
+                store=a.store,
+                progress=True,
+            )
+            print(results_table(res))
+            print(f"{spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+            if a.out:
+                Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
+            return 0
+        for need in (a.results, *([a.notes] if a.notes else [])):
+            if not need.is_file():
+                p.error(f"ship: no file {need}")
+        results = json.loads(a.results.read_text())
+        summary = a.notes.read_text() if a.notes else ""
+        dst = ship(a.source, a.name, results, a.command, summary=summary)
         print(f"shipped {dst}")
-    return 0
+        return 0
+    except ConfigError as exc:
+        print(f"navkit: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

@@ -393,8 +393,8 @@ def read_json_object(path: Path, who: str, what: str = "metadata file") -> dict[
 def read_metadata(folder: Path, who: str) -> ModelMetadata:
     """``folder/metadata.json`` as :class:`ModelMetadata`, one line naming the file if not."""
     p = folder / METADATA_FILE
-    if not p.exists():
-        raise CheckpointError(
+    if not p.exists():  # without it the action map, speed and frames would be guesses
+        raise CheckpointMismatchError(
             f"{who}: no metadata file {str(p)!r} beside the weights (the environment config "
             "the policy was trained with: without it the planner would guess); `navkit train` "
             "writes it (navkit.learned.model_store.save_model)"

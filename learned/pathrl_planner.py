@@ -12,32 +12,37 @@ goal at the start of the path before last, of the last path, and now) or, for ch
 trained with ``frames: sensor``, the last three control steps. Actions are deterministic
 (the mean of SAC's squashed Gaussian).
 
-Checkpoints: an SB3 ``model.zip`` with a sidecar ``<name>.json`` holding the environment
-config it was trained with (written by :func:`write_metadata`). The default is the shipped
-``learned/checkpoints/pathrl_default.zip``. A checkpoint whose observation or action layout
-differs from what this planner builds raises :class:`CheckpointMismatchError` naming both.
+Checkpoints: a model folder of :mod:`navkit.learned.model_store` (``model.zip`` and
+``metadata.json`` with the environment config the policy was trained with), named by the
+``checkpoint`` option: empty for the shipped ``pathrl/default``, a shipped name
+(``sensor-frames`` or ``pathrl/sensor-frames``) or a path. A checkpoint of another algorithm,
+or whose observation or action layout differs from what this planner builds, raises
+:class:`~navkit.learned.model_store.CheckpointMismatchError` naming both.
 """
 
 from __future__ import annotations
 
 import functools
-import json
 import math
 from collections import deque
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from navkit.learned import bezier
-from navkit.learned.checkpoint_files import (
-    VELOCITY_MARKER,
+from navkit.learned import bezier, model_store
+from navkit.learned.model_store import (
+    METADATA_FILE,
     CheckpointError,
     CheckpointMismatchError,
-    checkpoint_kind,
-    load_sb3_data,
-    read_json_object,
+    ModelMetadata,
+    check_layout,
+    checkpoint_hash,
+    load_checkpoint,
+    load_model,
+    space_layout,
 )
+from navkit.learned.model_store import write_metadata as write_model_metadata
 from navkit.learned.pathrl_env import (
     N_FRAMES,
     PathRLEnvConfig,
@@ -50,18 +55,29 @@ from navkit.geometry import FloatArray
 from navkit.planning import Observation, PathPlan, Planner, PlannerContext, PlanResult, PlanStatus
 from navkit.robot import footprint_box, footprint_boxes
 from navkit.sensing import SensorConfig
+from navkit.world import World
 
-CHECKPOINT_DIR = Path(__file__).resolve().parent / "checkpoints"
 PATH_SAMPLES = 16
 """Poses per Bézier path in the shield's footprint check (every 2.7 cm of a 0.4 m path)."""
-DEFAULT_CHECKPOINT = CHECKPOINT_DIR / "pathrl_default.zip"
+ALGORITHM = "pathrl"
+
+
+def resolve_checkpoint(spec: str) -> Path:
+    """The weights file a PathRL ``checkpoint`` option names
+    (:func:`navkit.learned.model_store.resolve_checkpoint` for this planner)."""
+    return model_store.resolve_checkpoint(spec, ALGORITHM)
+
+
+DEFAULT_CHECKPOINT = resolve_checkpoint("")
+"""The weights of the shipped ``pathrl/default``."""
+__all__ = ["CheckpointError", "CheckpointMismatchError", "PathRLPlanner", "resolve_checkpoint"]
 
 
 @dataclass(frozen=True)
 class PathRLPlannerConfig:
     checkpoint: str = ""
-    """Path of a ``model.zip``, or the name of a shipped one (``stage1`` ->
-    ``learned/checkpoints/pathrl_stage1.zip``); '' = the shipped default checkpoint."""
+    """A shipped model (``sensor-frames`` or ``pathrl/sensor-frames``; '' = ``pathrl/default``)
+    or the path of a model folder or of a ``.zip`` in one (:mod:`navkit.learned.model_store`)."""
     speed: float = 0.0
     """Path speed [m/s]; 0 = the speed the checkpoint was trained with."""
     speed_from_robot: bool = False
@@ -96,38 +112,42 @@ class PathRLPlannerConfig:
         require(self.shield_depth in (1, 2), "shield_depth", "must be 1 or 2")
 
 
-def resolve_checkpoint(spec: str) -> Path:
-    """The file a ``checkpoint`` option names: '' -> the shipped default; a bare name with a
-    shipped ``pathrl_<name>.zip`` -> that file; anything else -> the path as given."""
-    if not spec:
-        return DEFAULT_CHECKPOINT
-    named = CHECKPOINT_DIR / f"pathrl_{spec}.zip"
-    if "/" not in spec and not spec.endswith(".zip") and named.exists():
-        return named
-    return Path(spec)
-
-
 def metadata_path(checkpoint: Path) -> Path:
-    return checkpoint.with_suffix(".json")
+    """The ``metadata.json`` of a weights file (in its folder)."""
+    return Path(checkpoint).parent / METADATA_FILE
 
 
 def write_metadata(
     checkpoint: str | Path, env: PathRLEnvConfig, extra: dict[str, Any] | None = None
 ) -> Path:
-    """Write the sidecar JSON of ``checkpoint`` (env config + layout + ``extra``)."""
+    """Write the ``metadata.json`` of the PathRL weights ``checkpoint`` (already saved) from
+    the env config it was trained with; ``extra`` are further :class:`ModelMetadata` fields
+    (``command``, ``seed``, ``env_steps``, ``wall_time_s``, ``training``, ...)."""
+    from navkit.config import to_mapping
+
     cp = Path(checkpoint)
-    sp = observation_space(None, env)
-    data = {
-        "env": {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(env).items()},
-        "layout": {
-            "observation": {k: list(s.shape or ()) for k, s in sp.spaces.items()},
-            "action": list(action_space().shape or ()),
-        },
-        **(extra or {}),
-    }
-    p = metadata_path(cp)
-    p.write_text(json.dumps(data, indent=1))
-    return p
+    extra = dict(extra or {})
+    meta = ModelMetadata(
+        algorithm=ALGORITHM,
+        model_class=str(extra.pop("model_class", "") or _model_class(cp)),
+        env=to_mapping(env),
+        layout=space_layout(observation_space(None, env), action_space()),
+        command=str(extra.pop("command", "")),
+        **extra,
+    )
+    return write_model_metadata(cp.parent, meta)
+
+
+def _model_class(weights: Path) -> str:
+    """``SharedEncoderSAC`` for weights saved with one shared features extractor, else
+    ``SAC`` (from SB3's ``data``; ``SharedEncoderSAC`` when there are no weights yet)."""
+    if not weights.is_file():
+        return "SharedEncoderSAC"
+    from stable_baselines3.common.save_util import load_from_zip_file
+
+    data, _, _ = load_from_zip_file(weights, device="cpu", load_data=True)
+    shared = bool((data or {}).get("policy_kwargs", {}).get("share_features_extractor", False))
+    return "SharedEncoderSAC" if shared else "SAC"
 
 
 def _obstacles_from_corner(obs: Observation) -> tuple[FloatArray, FloatArray, float, float]:
@@ -142,12 +162,6 @@ def _obstacles_from_corner(obs: Observation) -> tuple[FloatArray, FloatArray, fl
     if len(rects):
         rects[:, :2] -= (x0, y0)
     return circ, rects, x1 - x0, y1 - y0
-
-
-def _shapes(space: Any) -> dict[str, list[int]] | list[int]:
-    if hasattr(space, "spaces"):
-        return {k: list(s.shape) for k, s in space.spaces.items()}
-    return list(space.shape)
 
 
 class PathRLPlanner(Planner):
@@ -168,57 +182,20 @@ class PathRLPlanner(Planner):
     # -- checkpoint ----------------------------------------------------------------------
     def _load(self) -> None:
         import torch
-        from navkit.learned.sac import SharedEncoderSAC
-
-        cp = resolve_checkpoint(self.config.checkpoint)
-        if checkpoint_kind(cp) == VELOCITY_MARKER:
-            raise CheckpointMismatchError(
-                f"pathrl: checkpoint {str(cp)!r} is a velocity-policy checkpoint (ppo, sac or "
-                "psd: it has env_config.json beside it), not a PathRL one"
-            )
-        from stable_baselines3 import SAC
 
         torch.set_num_threads(1)
-        data = load_sb3_data(cp, "pathrl")
-        meta_p = metadata_path(cp)
-        if not meta_p.exists():
-            # Without it the action map, speed and frames would silently take the defaults.
-            raise CheckpointMismatchError(
-                f"pathrl: checkpoint {cp} has no metadata file {meta_p.name} beside it (the "
-                "environment config it was trained with: action map, speed, frames); "
-                "`navkit train pathrl` writes it, navkit.learned.pathrl_planner.write_metadata "
-                "makes one"
-            )
-        meta = read_json_object(meta_p, "pathrl")
-        self.env_config = from_mapping(PathRLEnvConfig, meta.get("env", {}), f"{meta_p} env")
-        # The follower its paths are driven by: the training one, unless the sidecar names a
+        ck = load_checkpoint(self.config.checkpoint, ALGORITHM)
+        meta = ck.metadata
+        self.env_config = from_mapping(PathRLEnvConfig, meta.env, f"{ck.metadata_file} env")
+        # The follower its paths are driven by: the training one, unless the metadata names a
         # deployment follower chosen after training (with the reason recorded beside it).
-        self.preferred_follower = str(meta.get("follower") or self.env_config.follower)
-        want_obs = _shapes(observation_space(SensorConfig(), self.env_config))
-        want_act = _shapes(action_space())
-        got_obs, got_act = _shapes(data["observation_space"]), _shapes(data["action_space"])
-        if got_obs != want_obs or got_act != want_act:
-            raise CheckpointMismatchError(
-                f"pathrl: checkpoint {cp} has observation {got_obs} and action {got_act}, but "
-                f"this planner builds observation {want_obs} and action {want_act} from its "
-                f"metadata {meta_p.name}"
-            )
-        shared = bool(data.get("policy_kwargs", {}).get("share_features_extractor", False))
-        try:
-            model = (SharedEncoderSAC if shared else SAC).load(cp, device="cpu")
-        except Exception as exc:  # weights that do not fit the network the data describes
-            raise CheckpointError(
-                f"pathrl: cannot load the weights of {str(cp)!r} ({type(exc).__name__}: "
-                f"{str(exc).splitlines()[0] if str(exc) else ''})"
-            ) from None
-        # The replay buffer SB3 allocates on load (lazily: 2.4 GB of untouched pages for a
-        # 60k-transition buffer) would be copied, page by page, with every per-robot deepcopy
-        # of the planner (run_episode): 8 robots ran a machine out of memory. Acting needs none.
-        model.replay_buffer = None
+        self.preferred_follower = meta.follower or self.env_config.follower
+        check_layout(ck, observation_space(SensorConfig(), self.env_config), action_space())
+        model = load_model(ck)
         self.model = model
         self.actor = model.policy.actor
         self.actor.set_training_mode(False)
-        self.checkpoint = cp
+        self.checkpoint = ck.weights
         cfg = self.config
         self.speed = cfg.speed if cfg.speed > 0 else self.env_config.speed
         self.safety = (
@@ -228,9 +205,7 @@ class PathRLPlanner(Planner):
     @functools.cached_property
     def checkpoint_hash(self) -> str:
         """Hash of the weights and their metadata (provenance of evaluation records)."""
-        from navkit.digest import files_digest
-
-        return files_digest([self.checkpoint, metadata_path(self.checkpoint)])
+        return checkpoint_hash(self.checkpoint)
 
     # -- observation ---------------------------------------------------------------------
     def _frame(self, obs: Observation) -> tuple[np.ndarray, np.ndarray]:
@@ -346,17 +321,17 @@ class PathRLPlanner(Planner):
     def path_clearances(self, poses: FloatArray, obs: Observation) -> FloatArray:
         """Smallest footprint clearance [m] along each path of ``poses`` (K, N, 3) to the
         observed obstacles, walls and (``shield_agents``) agents held where they are seen."""
-        from navkit._kernels import boxes_clearance, disc_clearances
-
         x0, y0 = obs.bounds[0], obs.bounds[1]
         boxes = footprint_boxes(self._robot, poses.reshape(-1, 3))
         boxes[:, :2] -= (x0, y0)
-        circ, rects, w, h = _obstacles_from_corner(obs)
-        c = boxes_clearance(boxes, circ, rects, w, h, self._walls)
+        world = self._observed_world(obs)
+        c = np.array([world.static_clearance(b) for b in boxes])
         ag = obs.agents
         if self.config.shield_agents and len(ag.radii):
             pos = ag.positions - np.array([x0, y0])
-            c = np.minimum(c, [float(np.min(disc_clearances(b, pos, ag.radii))) for b in boxes])
+            c = np.minimum(
+                c, [float(np.min(world.disc_clearance(b, pos, ag.radii))) for b in boxes]
+            )
         return np.asarray(c).reshape(poses.shape[:2]).min(axis=1)
 
     def path_clearance(self, poses: FloatArray, obs: Observation) -> float:
@@ -421,15 +396,20 @@ class PathRLPlanner(Planner):
 
     def clearance(self, obs: Observation) -> float:
         """Footprint clearance [m] to the observed obstacles, walls and agents."""
-        from navkit._kernels import box_clearance, disc_clearances
-
         st = obs.state
         box = footprint_box(self._robot, st.x, st.y, st.theta)
         shifted = box.copy()
         shifted[:2] -= obs.bounds[:2]
-        circ, rects, w, h = _obstacles_from_corner(obs)
-        c = float(box_clearance(shifted, circ, rects, w, h, self._walls))
+        world = self._observed_world(obs)
+        c = world.static_clearance(shifted)
         ag = obs.agents
         if len(ag.radii):
-            c = min(c, float(np.min(disc_clearances(box, ag.positions, ag.radii))))
+            c = min(c, float(np.min(world.disc_clearance(box, ag.positions, ag.radii))))
         return c
+
+    def _observed_world(self, obs: Observation) -> World:
+        """The observed obstacles and (where the scene has them) walls as a
+        :class:`~navkit.world.World` whose arena's lower-left corner is the origin: the frame
+        of its clearance queries, whose walls are ``[0, w] x [0, h]``."""
+        circ, rects, w, h = _obstacles_from_corner(obs)
+        return World(w, h, circ, rects, self._walls)

@@ -6,12 +6,13 @@ they push the new observation into a three-frame history (the same
 policy deterministically and map its action to (v, front-wheel angle) with
 :func:`navkit.learned.velocity_env.action_to_command`.
 
-Checkpoints are folders holding ``model.zip`` (stable-baselines3) and ``env_config.json``
-(written by :func:`navkit.learned.velocity_train.train`: the env config, the observation and
-action layout, the algorithm). The default is the shipped one,
-``learned/checkpoints/<algo>/`` (package data). A checkpoint of another algorithm, or whose
-observation or action spaces do not match the layout its ``env_config.json`` (or the running
-sensor) implies, raises :class:`CheckpointMismatchError` naming both.
+Checkpoints are model folders of :mod:`navkit.learned.model_store` (``model.zip`` and
+``metadata.json``: the algorithm, the env config, the observation and action layout), named
+by the ``checkpoint`` option: empty for the shipped ``<algo>/default``, a shipped name
+(``max-speed-0.2`` or ``ppo/max-speed-0.2``) or a path. A checkpoint of another algorithm, or
+whose observation or action spaces do not match the layout its env config (with the running
+sensor) implies, raises :class:`~navkit.learned.model_store.CheckpointMismatchError` naming
+both.
 
 ``torch_threads`` (default 1) sets torch's process-wide intra-op thread count when the
 policy is loaded: on this 2-core machine a batch-1 forward pass with 2 threads was 100 times
@@ -20,22 +21,23 @@ slower than with 1 when the cores were busy (OpenMP spin-waiting); 0 leaves torc
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import functools
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
-from navkit.learned.checkpoint_files import (
-    PATHRL_MARKER,
-    CheckpointError,
+from gymnasium import spaces
+from navkit.learned.model_store import (
     CheckpointMismatchError,
-    check_sb3_zip,
-    checkpoint_kind,
-    read_json_object,
+    ModelMetadata,
+    check_layout,
+    checkpoint_hash,
+    load_checkpoint,
+    load_model,
+    space_layout,
+    write_metadata,
 )
 from navkit.learned.velocity_env import (
     FrameHistory,
@@ -55,18 +57,12 @@ from navkit.planning import (
 )
 from navkit.sensing import SensorConfig
 
-CHECKPOINT_ROOT = Path(__file__).resolve().parent / "checkpoints"
-
-
-class MissingCheckpointError(CheckpointError):
-    """No checkpoint where one was expected."""
-
 
 @dataclass(frozen=True)
 class VelocityPlannerConfig:
     checkpoint: str = ""
-    """Checkpoint folder (model.zip + env_config.json), or the name of a shipped one
-    (``speed02`` -> ``learned/checkpoints/<algo>_speed02/``); empty: the shipped one."""
+    """A shipped model (``max-speed-0.2`` or ``<algo>/max-speed-0.2``; '' = ``<algo>/default``)
+    or the path of a model folder or of a ``.zip`` in one (:mod:`navkit.learned.model_store`)."""
     deterministic: bool = True
     """Use the policy's mean action (evaluation); False samples."""
     torch_threads: int = 1
@@ -82,24 +78,41 @@ class VelocityPlannerConfig:
 class LoadedPolicy:
     model: Any
     env_config: VelocityEnvConfig
-    record: dict[str, Any]
-    path: Path
+    metadata: ModelMetadata
+    weights: Path
+
+    @property
+    def path(self) -> Path:
+        """The model folder."""
+        return self.weights.parent
 
 
-def checkpoint_record(algo: str, env_config: VelocityEnvConfig, **extra: Any) -> dict[str, Any]:
-    """The ``env_config.json`` content that :func:`load_policy` checks."""
-    return {"algo": algo, "layout": env_config.layout(), "env": env_config.to_mapping(), **extra}
+MODEL_CLASSES = {"ppo": "PPO", "psd": "PPO", "sac": "SAC"}
+"""The SB3 class each algorithm's weights are saved as by default."""
 
 
 def save_checkpoint_folder(
     model: Any, algo: str, env_config: VelocityEnvConfig, folder: str | Path, **extra: Any
 ) -> Path:
-    """Write ``model.zip`` and ``env_config.json`` to ``folder`` (a loadable checkpoint)."""
+    """Write ``model.zip`` and ``metadata.json`` to ``folder`` (a loadable model folder);
+    ``extra`` are further :class:`~navkit.learned.model_store.ModelMetadata` fields, the rest
+    goes to its ``training`` record."""
     out = Path(folder)
     out.mkdir(parents=True, exist_ok=True)
     model.save(out / "model.zip")
-    rec = checkpoint_record(algo, env_config, **extra)
-    (out / "env_config.json").write_text(json.dumps(rec, indent=1))
+    fields = {"command", "config_hash", "seed", "env_steps", "wall_time_s", "git_commit"}
+    known = {k: v for k, v in extra.items() if k in fields}
+    training = {k: v for k, v in extra.items() if k not in fields}
+    meta = ModelMetadata(
+        algorithm=algo,
+        model_class=type(model).__name__,
+        env=env_config.to_mapping(),
+        layout=space_layout(model.observation_space, model.action_space),
+        command=str(known.pop("command", "")),
+        training=training,
+        **known,
+    )
+    write_metadata(out, meta)
     return out
 
 
@@ -110,78 +123,22 @@ def load_policy(
     torch_threads: int = 1,
 ) -> LoadedPolicy:
     """Load and check a velocity checkpoint of ``algo`` (see module docstring)."""
-    path = Path(checkpoint) if checkpoint else CHECKPOINT_ROOT / algo
-    named = CHECKPOINT_ROOT / f"{algo}_{checkpoint}"
-    if checkpoint and "/" not in str(checkpoint) and not path.exists() and named.is_dir():
-        path = named  # a shipped named checkpoint, e.g. ppo:checkpoint=speed02
-    if checkpoint_kind(path) == PATHRL_MARKER:
-        raise CheckpointMismatchError(
-            f"{algo}: checkpoint {str(path)!r} is a PathRL checkpoint (a .zip with its .json "
-            f"beside it), not a {algo} one; use --planner pathrl:checkpoint={path}"
-        )
-    model_file = path / "model.zip" if path.is_dir() or not path.suffix else path
-    folder = model_file.parent
-    rec_file = folder / "env_config.json"
-    if not model_file.exists() or not rec_file.exists():
-        raise MissingCheckpointError(
-            f"{algo}: no checkpoint at {folder} (needs model.zip and env_config.json); train "
-            f"one with `navkit train {algo}` and pass --planner {algo}:checkpoint=<out dir>"
-        )
-    rec = read_json_object(rec_file, algo)
-    check_sb3_zip(model_file, algo)
-    ck_algo = rec.get("algo")
-    if ck_algo != algo:
-        raise CheckpointMismatchError(
-            f"{algo}: checkpoint {folder} was trained as {ck_algo!r}, not {algo!r}"
-        )
-    if not isinstance(rec.get("env"), dict):
-        raise CheckpointError(f"{algo}: {rec_file} has no 'env' mapping (the training env config)")
-    env_cfg = VelocityEnvConfig.from_mapping(rec["env"])
+    ck = load_checkpoint(str(checkpoint or ""), algo)
+    env_cfg = VelocityEnvConfig.from_mapping(ck.metadata.env)
     sensor = sensor or SensorConfig()
-    expected = env_cfg.layout(sensor)
-    stored = rec.get("layout")
-    if stored != expected:
-        raise CheckpointMismatchError(
-            f"{algo}: checkpoint {folder} layout {stored} does not match the layout its env "
-            f"config gives with this sensor: {expected}"
-        )
+    space = observation_space(env_cfg, sensor)
+    check_layout(ck, space, _ACTION_SPACE)
     import torch
-    from stable_baselines3 import PPO, SAC
 
     if torch_threads > 0:
         torch.set_num_threads(torch_threads)
-    cls: Any = PPO if algo in ("ppo", "psd") else SAC
-    if rec.get("model_class") == "SharedEncoderSAC":
-        from navkit.learned.sac import SharedEncoderSAC
-
-        cls = SharedEncoderSAC
     custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    try:
-        model = cls.load(model_file, device="cpu", custom_objects=custom)
-    except Exception as e:
-        raise CheckpointMismatchError(
-            f"{algo}: cannot load {model_file} as {cls.__name__}: {e}"
-        ) from None
-    # Drop the replay/rollout buffer SB3 allocates on load (untouched pages until a per-robot
-    # deepcopy of the planner copies them: GBs in an 8-robot scene). Acting needs none.
-    for buf in ("replay_buffer", "rollout_buffer"):
-        if hasattr(model, buf):
-            setattr(model, buf, None)
-    want = observation_space(env_cfg, sensor)
-    got = model.observation_space
-    shapes_got = {k: tuple(s.shape) for k, s in getattr(got, "spaces", {}).items()}
-    shapes_want = {k: tuple(s.shape) for k, s in want.spaces.items()}
-    if shapes_got != shapes_want:
-        raise CheckpointMismatchError(
-            f"{algo}: checkpoint {folder} observation layout {shapes_got} does not match the "
-            f"configured layout {shapes_want}"
-        )
-    if tuple(model.action_space.shape) != (2,):
-        raise CheckpointMismatchError(
-            f"{algo}: checkpoint {folder} action shape {tuple(model.action_space.shape)} does "
-            f"not match the velocity action (2,) = (v, delta)"
-        )
-    return LoadedPolicy(model, env_cfg, rec, folder)
+    model = load_model(ck, custom)
+    return LoadedPolicy(model, env_cfg, ck.metadata, ck.weights)
+
+
+_ACTION_SPACE = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
+"""The velocity action (v, delta) in [-1, 1]^2."""
 
 
 class VelocityPolicyPlanner(Planner):
@@ -206,11 +163,8 @@ class VelocityPolicyPlanner(Planner):
 
     @functools.cached_property
     def checkpoint_hash(self) -> str:
-        """Hash of ``model.zip`` and ``env_config.json`` (provenance of evaluation records)."""
-        from navkit.digest import files_digest
-
-        folder = self.policy.path
-        return files_digest([folder / "model.zip", folder / "env_config.json"])
+        """Hash of the weights and their metadata (provenance of evaluation records)."""
+        return checkpoint_hash(self.policy.weights)
 
     def _reset(self, ctx: PlannerContext) -> None:
         ec = self.policy.env_config
@@ -261,67 +215,3 @@ PLANNERS: dict[str, type[VelocityPolicyPlanner]] = {
     "sac": SACPlanner,
     "psd": PSDPlanner,
 }
-
-
-# --------------------------------------------------------------------------------------
-# Held-out evaluation for model cards
-# --------------------------------------------------------------------------------------
-
-
-def evaluate_checkpoint(
-    algo: str,
-    checkpoint: str | Path | None,
-    families: list[str],
-    episodes: int,
-    seed0: int = 0,
-) -> dict[str, dict[str, float]]:
-    """Run the planner through :func:`navkit.sim.run_episode` on seeds ``seed0 ..
-    seed0 + episodes - 1`` of each family (held out: training uses seeds >= 10,000).
-
-    Per family: ``SUCC`` (success rate), ``COLL``, ``TIMEOUT`` rates, and over successful
-    episodes (as the paper and :mod:`navkit.metrics`) ``CUR`` [1/m], ``LEN`` [m], ``TIME`` [s],
-    ``DTHETA`` [rad]; ``CUR_all`` and ``DTHETA_all`` average over all episodes (the
-    convention of PathRL's model card, :mod:`navkit.learned.model_card`)."""
-    from navkit import heldout
-
-    planner = PLANNERS[algo](checkpoint=str(checkpoint or ""))
-    return heldout.evaluate(planner, families, episodes, seed0, planner_id=algo)
-
-
-def main(argv: list[str] | None = None) -> int:
-    p = argparse.ArgumentParser(
-        prog="python -m navkit.learned.velocity_planners",
-        description="held-out evaluation of a velocity checkpoint",
-    )
-    p.add_argument("algo", choices=sorted(PLANNERS))
-    p.add_argument("--checkpoint", default="")
-    p.add_argument("--families", default="static4,static16,static24,dyn4x4,ped6")
-    p.add_argument("--episodes", type=int, default=200)
-    p.add_argument(
-        "--first-seed",
-        type=int,
-        default=0,
-        help="first scenario seed (default 0, the held-out test; 5000+ is validation)",
-    )
-    p.add_argument("--out", default=None, help="write the table as JSON here")
-    a = p.parse_args(argv)
-    res = evaluate_checkpoint(
-        a.algo, a.checkpoint or None, a.families.split(","), a.episodes, a.first_seed
-    )
-    print(
-        f"{'family':10s} {'n':>4s} {'SUCC':>6s} {'COLL':>6s} {'T/O':>6s} {'CUR':>6s} "
-        f"{'LEN':>6s} {'TIME':>6s} {'dTheta':>7s}"
-    )
-    for fam, r in res.items():
-        print(
-            f"{fam:10s} {int(r['episodes']):4d} {r['SUCC']:6.3f} {r['COLL']:6.3f} "
-            f"{r['TIMEOUT']:6.3f} {r['CUR']:6.3f} {r['LEN']:6.2f} {r['TIME']:6.2f} "
-            f"{r['DTHETA']:7.4f}"
-        )
-    if a.out:
-        Path(a.out).write_text(json.dumps(res, indent=1))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -14,8 +14,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT
-from navkit.learned.velocity_planners import CHECKPOINT_ROOT
+from navkit.learned.model_store import METADATA_FILE, model_folder
 
 import navkit.planning
 import navkit.sim
@@ -130,38 +129,47 @@ def test_binary_and_oversized_scene_files(tmp_path, capsys, no_episode):
 # -- checkpoints -----------------------------------------------------------------------------
 
 
-def _pathrl_copy(tmp_path: Path, name: str, weights: bytes | None, meta: str | None) -> Path:
-    cp = tmp_path / f"{name}.zip"
-    cp.write_bytes(DEFAULT_CHECKPOINT.read_bytes() if weights is None else weights)
-    side = DEFAULT_CHECKPOINT.with_suffix(".json").read_text() if meta is None else meta
-    cp.with_suffix(".json").write_text(side)
-    return cp
+def _model_copy(tmp_path: Path, name: str, source: str) -> Path:
+    """A copy of the shipped model folder ``source`` (e.g. ``ppo/default``)."""
+    dst = tmp_path / name
+    shutil.copytree(model_folder(source), dst)
+    return dst
 
 
 def _checkpoint_cases(tmp_path: Path) -> list[tuple[str, str]]:
-    full = DEFAULT_CHECKPOINT.read_bytes()
+    pathrl = model_folder("pathrl/default")
+    full = (pathrl / "model.zip").read_bytes()
     (tmp_path / "adir").mkdir()
-    ppo = CHECKPOINT_ROOT / "ppo"
-    vel_empty = tmp_path / "ppo_empty"
-    shutil.copytree(ppo, vel_empty)
+    empty = _model_copy(tmp_path, "pathrl_empty", "pathrl/default")
+    (empty / "model.zip").write_bytes(b"")
+    cut = _model_copy(tmp_path, "pathrl_truncated", "pathrl/default")
+    (cut / "model.zip").write_bytes(full[:1000])
+    bad_json = _model_copy(tmp_path, "pathrl_badjson", "pathrl/default")
+    (bad_json / METADATA_FILE).write_text("{")
+    bare = _model_copy(tmp_path, "pathrl_bare", "pathrl/default")
+    (bare / METADATA_FILE).unlink()
+    unknown = _model_copy(tmp_path, "pathrl_unknown_key", "pathrl/default")
+    meta = (unknown / METADATA_FILE).read_text()
+    (unknown / METADATA_FILE).write_text(meta.replace('"command"', '"comand"', 1))
+    ppo = model_folder("ppo/default")
+    vel_empty = _model_copy(tmp_path, "ppo_empty", "ppo/default")
     (vel_empty / "model.zip").write_bytes(b"")
-    vel_json = tmp_path / "ppo_badjson"
-    shutil.copytree(ppo, vel_json)
-    (vel_json / "env_config.json").write_text("{not json")
-    vel_list = tmp_path / "ppo_list"
-    shutil.copytree(ppo, vel_list)
-    (vel_list / "env_config.json").write_text("[1, 2]")
+    vel_json = _model_copy(tmp_path, "ppo_badjson", "ppo/default")
+    (vel_json / METADATA_FILE).write_text("{not json")
+    vel_list = _model_copy(tmp_path, "ppo_list", "ppo/default")
+    (vel_list / METADATA_FILE).write_text("[1, 2]")
     return [
-        (f"pathrl:checkpoint={_pathrl_copy(tmp_path, 'e', b'', None)}", "is empty (0 bytes)"),
-        (
-            f"pathrl:checkpoint={_pathrl_copy(tmp_path, 't', full[:1000], None)}",
-            "not a readable zip file (1000 bytes",
-        ),
-        (f"pathrl:checkpoint={tmp_path / 'adir'}", "is a directory, not a .zip file"),
+        (f"pathrl:checkpoint={empty}", "is empty (0 bytes)"),
+        (f"pathrl:checkpoint={cut / 'model.zip'}", "not a readable zip file (1000 bytes"),
+        (f"pathrl:checkpoint={tmp_path / 'adir'}", "is a directory without model.zip"),
         (f"pathrl:checkpoint={tmp_path / 'none.zip'}", "does not exist"),
-        (f"pathrl:checkpoint={_pathrl_copy(tmp_path, 'j', None, '{')}", "is not valid JSON"),
-        (f"pathrl:checkpoint={ppo / 'model.zip'}", "is a velocity-policy checkpoint"),
-        (f"ppo:checkpoint={DEFAULT_CHECKPOINT}", "is a PathRL checkpoint"),
+        ("pathrl:checkpoint=nonexistent", "'nonexistent' does not exist"),
+        (f"pathrl:checkpoint={bad_json}", "is not valid JSON"),
+        (f"pathrl:checkpoint={bare}", "no metadata file"),
+        (f"pathrl:checkpoint={unknown}", "unknown key(s) ['comand']"),
+        (f"pathrl:checkpoint={ppo / 'model.zip'}", "was trained as 'ppo', not 'pathrl'"),
+        (f"ppo:checkpoint={pathrl}", "was trained as 'pathrl', not 'ppo'"),
+        ("ppo:checkpoint=pathrl/default", "was trained as 'pathrl', not 'ppo'"),
         (f"ppo:checkpoint={vel_empty}", "is empty (0 bytes)"),
         (f"ppo:checkpoint={vel_json}", "is not valid JSON"),
         (f"ppo:checkpoint={vel_list}", "must hold a JSON object, got list"),

@@ -1,56 +1,51 @@
-"""Tests of the held-out evaluation loop and its summary (the model cards' numbers)."""
+"""The held-out evaluation behind the model cards: harness episodes, the tables' aggregation."""
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
+from navkit.evaluation.store import EpisodeStore
+from navkit.learned import heldout
 
-from navkit import heldout
-from navkit.registry import make_planner
 from navkit.scenarios import make_scenario
+from navkit.seeds import split_seeds
 
 
-def _row(success: bool, outcome: str, cur: float, dth: float, length: float) -> dict[str, object]:
-    return {
-        "success": success,
-        "collision": outcome.startswith("collision"),
-        "outcome": outcome,
-        "curvature": cur,
-        "length": length,
-        "time": length / 0.5,
-        "delta_theta": dth,
-        "latency_mean": 0.002,
-    }
-
-
-def test_summary_separates_success_means_from_all_episode_means() -> None:
-    rows = [
-        _row(True, "success", 0.2, 0.01, 5.0),
-        _row(True, "success", 0.4, 0.03, 7.0),
-        _row(False, "collision_static", 1.0, 0.20, 1.0),
-        _row(False, "timeout", 0.0, 0.00, 0.0),
-    ]
-    s = heldout.summarise(rows)  # type: ignore[arg-type]
-    assert s["episodes"] == 4 and s["SUCC"] == 0.5
-    assert s["COLL"] == 0.25 and s["TIMEOUT"] == 0.25
-    assert s["CUR"] == pytest.approx(0.3) and s["DTHETA"] == pytest.approx(0.02)
-    assert s["LEN"] == pytest.approx(6.0) and s["TIME"] == pytest.approx(12.0)
-    assert s["CUR_all"] == pytest.approx(0.4) and s["DTHETA_all"] == pytest.approx(0.06)
-    assert s["latency_ms"] == pytest.approx(2.0)
-    none = heldout.summarise([rows[2]])  # type: ignore[list-item]
-    assert none["SUCC"] == 0.0 and math.isnan(none["CUR"]) and none["CUR_all"] == 1.0
+def test_card_numbers_are_the_tables_numbers_on_the_test_seeds(tmp_path: Path) -> None:
+    store = tmp_path / "episodes.sqlite"
+    res = heldout.evaluate("straight", ["static4"], 8, store=store)
+    with EpisodeStore(store, readonly=True) as st:
+        rows = list(st.iter_rows(["straight"]))
+    assert sorted(r["seed"] for r in rows) == split_seeds("test", 8, "static4")
+    r = res["static4"]
+    ok = [row for row in rows if row["success"]]
+    assert r["n"] == 8 and r["succ"] == pytest.approx(len(ok) / 8)
+    assert 0 < len(ok) < 8  # straight lines among 4 obstacles: some succeed, some collide
+    # CUR, LEN, TIME, delta-theta over the successful episodes, collision rate over all
+    for key, metric in (("cur", "curvature"), ("len", "length"), ("dtheta", "delta_theta")):
+        assert r[key] == pytest.approx(np.mean([row["metrics"][metric] for row in ok]))
+    assert r["collision"] == pytest.approx(np.mean([row["metrics"]["collision"] for row in rows]))
+    assert r["succ_low"] < r["succ"] < r["succ_high"]  # the Wilson interval
+    assert r["cur_low"] <= r["cur"] <= r["cur_high"]
 
 
 def test_straight_planner_in_empty_scenes_matches_the_straight_line() -> None:
-    res = heldout.evaluate(make_planner("straight"), ["empty"], 3)
-    r = res["empty"]
-    assert r["episodes"] == 3 and r["SUCC"] == 1.0 and r["COLL"] == 0.0
+    r = heldout.evaluate("straight", ["empty"], 3)["empty"]
+    assert r["n"] == 3 and r["succ"] == 1.0 and r["collision"] == 0.0
     # Driven length is at least the start-goal distance minus the goal tolerance (0.2 m).
     dists = [
         float(np.hypot(*np.subtract(sc.robots[0].goal[:2], sc.robots[0].start[:2])))
-        for sc in (make_scenario("empty", s) for s in range(3))
+        for sc in (make_scenario("empty", s) for s in split_seeds("test", 3, "empty"))
     ]
-    assert r["LEN"] >= np.mean(dists) - 0.2 - 1e-9
-    assert r["wall_s"] > 0
+    assert r["len"] >= np.mean(dists) - 0.2 - 1e-9
+    assert math.isfinite(r["latency_mean_ms"]) and r["latency_mean_ms"] > 0
+
+
+def test_a_later_offset_evaluates_other_test_seeds(tmp_path: Path) -> None:
+    store = tmp_path / "s.sqlite"
+    heldout.evaluate("straight", ["empty"], 2, start=200, store=store)
+    with EpisodeStore(store, readonly=True) as st:
+        assert sorted(r["seed"] for r in st.iter_rows()) == [200, 201]
