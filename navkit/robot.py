@@ -74,6 +74,16 @@ class RobotConfig:
         require(self.min_speed <= self.max_speed, "min_speed", "must be <= max_speed")
         require(self.max_steer < math.pi / 2, "max_steer", "must be < pi/2")
 
+    def cruise_speed(self, requested: float | None = None) -> float:
+        """Top speed [m/s] for driving a path: the speed its planner asks for (PathRL's trained
+        speed, a TEB band's), never above ``max_speed``; ``max_speed`` when it asks for none.
+
+        The robot config is the one owner of the speed limit: every follower takes its target
+        speed from here and the actuator limits (:func:`apply_limits`) clip to the same
+        ``max_speed``, so a scenario's ``robot: {max_speed: ...}`` or a variant
+        ``family@max_speed=v`` is the only setting that bounds the driven speed."""
+        return self.max_speed if requested is None else min(requested, self.max_speed)
+
     @property
     def min_turning_radius(self) -> float:
         """Smallest radius [m] of the rear-axle path: ``L / tan(max_steer)``."""

@@ -88,3 +88,11 @@ def test_footprint_boxes_match_footprint_box_pose_by_pose() -> None:
     boxes = footprint_boxes(cfg, poses)
     for pose, box in zip(poses, boxes, strict=True):
         assert np.allclose(box, footprint_box(cfg, *pose), atol=1e-15)
+
+
+def test_cruise_speed_is_the_request_under_the_limit():
+    r = RobotConfig(max_speed=0.4)
+    assert r.cruise_speed() == 0.4  # no request: the limit
+    assert r.cruise_speed(0.25) == 0.25
+    assert r.cruise_speed(0.9) == 0.4
+    assert r.cruise_speed(0.0) == 0.0

@@ -12,13 +12,13 @@ Kong et al. 2015 for the kinematic model in MPC).
 
 Reference. Path mode: from the robot's projection on the path (the host updates
 :class:`~navkit.paths.TrackedPath`), reference points are laid along the path at a speed
-profile that respects the path's own speed (or the robot's maximum), a lateral-acceleration
-limit on curves ``v <= sqrt(a_lat / kappa)``, the stop at the goal ``v <= sqrt(2 b s_left)``
-and the acceleration limit from the current speed; beyond the end of an intermediate path
-the reference continues as the plan's ``extension`` says (straight along its final heading by
-default, or along its end curvature). Timed mode (``timed=auto`` and
-the plan has ``times``): the reference is the plan's pose at the time since the plan was
-handed over plus ``k dt`` (a timed trajectory, e.g. TEB's band).
+profile under the robot's cruise speed for the path (its own speed, capped by the robot's
+maximum), a lateral-acceleration limit on curves ``v <= sqrt(a_lat / kappa)``, the stop at
+the goal ``v <= sqrt(2 b s_left)`` and the acceleration limit from the current speed; beyond
+the end of an intermediate path the reference continues as the plan's ``extension`` says
+(straight along its final heading by default, or along its end curvature). Timed mode
+(``timed=auto`` and the plan has ``times``): the reference is the plan's pose at the time
+since the plan was handed over plus ``k dt`` (a timed trajectory, e.g. TEB's band).
 
 Cost. Per step, the position error expressed in the reference's frame, ``w_lon e_lon^2 +
 w_lat e_lat^2``, plus ``w_heading (1 - cos e_theta)``, speed tracking ``w_v (v - v_ref)^2``,
@@ -358,11 +358,11 @@ class MpcFollower(Follower):
 
     # -- reference -----------------------------------------------------------------------
     def _speed_caps(self, path: TrackedPath) -> FloatArray:
-        """Speed cap [m/s] at each path vertex: the path's speed (or the robot's maximum),
+        """Speed cap [m/s] at each path vertex: the robot's cruise speed for the path,
         the lateral-acceleration limit, and a backward pass so the reference can brake
         (at ``stop_decel``) in time for every later cap."""
         cfg, robot = self.config, self.robot
-        v0 = robot.max_speed if path.plan.speed is None else min(path.plan.speed, robot.max_speed)
+        v0 = robot.cruise_speed(path.plan.speed)
         with np.errstate(divide="ignore"):
             cap = np.minimum(v0, np.sqrt(cfg.max_lateral_accel / np.maximum(self._kappa, 1e-9)))
         ds = np.diff(path.s)
@@ -380,7 +380,7 @@ class MpcFollower(Follower):
         k_end = path.end_curvature() if path.plan.extension == "arc" else 0.0
         s = path.progress
         v = state.v
-        creep = min(cfg.creep_speed, robot.max_speed)
+        creep = robot.cruise_speed(cfg.creep_speed)
         for k in range(N):
             i = min(max(bisect.bisect_right(sl, s) - 1, 0), n - 2)
             seg = sl[i + 1] - sl[i]

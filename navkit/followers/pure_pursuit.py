@@ -5,7 +5,8 @@ Steering law: with the look-ahead point at distance ``l_d`` [m] from the rear ax
 ``kappa = 2 sin(alpha) / l_d`` and the front-wheel angle is ``delta = atan(L * kappa)``.
 
 Look-ahead grows with speed: ``l_d = clip(k_v * v + l_min, l_min, l_max)``. Speed: the
-target (the path's own speed or the robot's maximum) is reduced where the path ahead curves,
+target (:meth:`~navkit.robot.RobotConfig.cruise_speed`: the path's own speed, capped by the
+robot's maximum) is reduced where the path ahead curves,
 ``v <= sqrt(a_lat / kappa_max)`` (lateral-acceleration limit), and near the end of a path that
 ends at the goal, ``v <= sqrt(2 * b * remaining)`` (stop with deceleration ``b``).
 The host (:mod:`navkit.sim`) updates the robot's progress on the path; this class only reads it.
@@ -108,8 +109,7 @@ class PurePursuit(Follower):
         cfg = self.config
         robot = self.robot
         remaining = path.remaining
-        v_target = robot.max_speed if path.plan.speed is None else path.plan.speed
-        v_target = min(v_target, robot.max_speed)
+        v_target = robot.cruise_speed(path.plan.speed)
         k_ahead = max(path.curvature_ahead(path.progress, max(ld, 2 * state.v)), abs(kappa))
         v = v_target
         if k_ahead > 1e-6:
