@@ -26,7 +26,7 @@ What the base does:
 * **Frames.** :class:`FrameStack` keeps the last ``N_FRAMES`` costmaps and goal vectors,
   oldest first; the first frame of an episode fills the whole history.
 * **Step results.** :meth:`LearningEnv.step` sums the subclass's reward terms (in their
-  order) into the reward, times ``reward_scale``, and returns every term unscaled in
+  order) into the reward, times the config's ``reward_scale``, and returns every term unscaled in
   ``info`` with ``outcome`` (None while the episode runs), ``family`` and, at the end,
   ``is_success``. ``terminated``: any outcome but ``timeout``; ``truncated``: ``timeout``.
 """
@@ -70,6 +70,9 @@ class SceneConfig:
     (1: always a new scene)."""
     scene_pool: int = 200
     """Scenes kept per family for reuse (with ``new_scene_prob < 1``)."""
+    reward_scale: float = 1.0
+    """Multiplies the returned reward (``info`` terms stay unscaled): 0.01 in the training
+    configs keeps value targets O(1)."""
 
     def __post_init__(self) -> None:
         require(len(self.families) > 0, "families", "must name at least one family")
@@ -85,6 +88,7 @@ class SceneConfig:
         require(self.goal_scale > 0, "goal_scale", "must be positive")
         require(0 <= self.new_scene_prob <= 1, "new_scene_prob", "must be in [0, 1]")
         require(self.scene_pool >= 1, "scene_pool", "must be >= 1")
+        require(self.reward_scale > 0, "reward_scale", "must be positive")
 
 
 def family_probabilities(families: tuple[str, ...], weights: tuple[float, ...]) -> np.ndarray:
@@ -226,7 +230,7 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         terminated = outcome is not None and outcome != Outcome.TIMEOUT.value
         truncated = outcome == Outcome.TIMEOUT.value
         obs = self._observe()
-        reward = float(sum(terms[k] for k in self.reward_terms)) * self._reward_scale()
+        reward = float(sum(terms[k] for k in self.reward_terms)) * self.config.reward_scale
         info: dict[str, Any] = {**terms, **extra, "outcome": outcome, "family": sc.family}
         if terminated or truncated:
             info["is_success"] = outcome == Outcome.SUCCESS.value
@@ -241,10 +245,6 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
 
     def _observe(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
-
-    def _reward_scale(self) -> float:
-        """Factor of the returned reward (``info`` terms stay unscaled)."""
-        return 1.0
 
     def _peer_follower_spec(self) -> str:
         """Follower spec of the peer robots."""

@@ -150,8 +150,6 @@ class VelocityEnvConfig(SceneConfig):
     pedestrian_speed_scale: float = 1.5
     """[m/s] Velocity that maps to the extreme (0 or 255) of a pedestrian velocity channel."""
     reward: VelocityRewardConfig = field(default_factory=VelocityRewardConfig)
-    reward_scale: float = 1.0
-    """Multiplies the returned reward (``info`` terms stay unscaled)."""
     new_scene_prob: float = 0.3
     """Probability of generating a new scene at reset instead of reusing a pooled one."""
 
@@ -167,7 +165,6 @@ class VelocityEnvConfig(SceneConfig):
         require(0 < self.max_steer < math.pi / 2, "max_steer", "must be in (0, pi/2)")
         require(self.time_limit >= 0, "time_limit", "must be >= 0")
         require(self.pedestrian_speed_scale > 0, "pedestrian_speed_scale", "must be positive")
-        require(self.reward_scale > 0, "reward_scale", "must be positive")
 
     @classmethod
     def from_mapping(cls, data: Any) -> VelocityEnvConfig:
@@ -352,9 +349,6 @@ class VelocityEnv(LearningEnv):
         if self.config.time_limit > 0:
             changes["time_limit"] = self.config.time_limit
         return dataclasses.replace(sc, **changes)
-
-    def _reward_scale(self) -> float:
-        return self.config.reward_scale
 
     def _frame(self) -> tuple[Any, ...]:
         """The current frame straight from the simulator (what ``sim.observe(0, costmap=True)``

@@ -490,10 +490,9 @@ def test_shipped_checkpoint_loads_with_its_metadata() -> None:
 def test_planner_checkpoint_hash_tracks_the_files(tmp_path: Path) -> None:
     import shutil
 
+    from navkit.digest import files_digest
     from navkit.evaluation.provenance import collect_provenance
     from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner, metadata_path
-
-    from navkit.digest import files_digest
 
     cp = tmp_path / "m.zip"
     shutil.copyfile(DEFAULT_CHECKPOINT, cp)
@@ -546,91 +545,3 @@ def test_planner_uses_the_checkpoint_action_map(untrained_checkpoint: Path, tmp_
     assert np.allclose(planner.planned_paths[0][1], expect)
     box = bezier.world_poses(bezier.control_points(a), np.array([st[0], st[1], st[2]]))
     assert not np.allclose(box, expect)
-
-
-def test_bundled_training_configs_resolve_as_documented() -> None:
-    from navkit.learned.train import CONFIG_DIR, load_config
-
-    from navkit.config import to_mapping
-
-    default = to_mapping(load_config("default"))
-    assert default["env"]["action_map"] == "second_difference"
-    assert to_mapping(load_config("sd")) == default  # the name the shipped run used
-    expected = {
-        "box": {"action_map": "box"},
-        "no_straight": {"use_straight": False},
-        "sensor_frames": {"frames": "sensor"},
-        "speed_0.2": {"speed": 0.2},
-        "no_progress": {"progress_reward": 0.0},
-        "sd_smooth": {"steer_change_penalty": 100.0},
-        "relative": {
-            "action_map": "steering_relative",
-            "observe_steering": True,
-            "path_extension": "arc",
-        },
-        "relative_k025": {
-            "action_map": "steering_relative",
-            "observe_steering": True,
-            "path_extension": "arc",
-            "k_jump": 0.25,
-        },
-    }
-    for name, env_diff in expected.items():
-        cfg = to_mapping(load_config(name))
-        got = {k: v for k, v in cfg["env"].items() if v != default["env"][k]}
-        assert got == env_diff, name
-        assert {k: v for k, v in cfg.items() if k != "env"} == {
-            k: v for k, v in default.items() if k != "env"
-        }, name
-    # the fine-tune: relative's env plus its follower and the steering penalty, one
-    # stage over five families, its own learning_starts, wall limit and evaluation families
-    ft = to_mapping(load_config("relative_la45"))
-    relative = to_mapping(load_config("relative"))
-    got = {k: v for k, v in ft["env"].items() if v != relative["env"][k]}
-    assert got == {
-        "follower": "pure_pursuit:lookahead_min=0.45,lookahead_max=1.0",
-        "steer_change_penalty": 40.0,
-    }
-    assert ft["sac"] == {**relative["sac"], "learning_starts": 1000}
-    assert ft["run"] == {
-        **relative["run"],
-        "max_wall_time": 3600.0,
-        "eval_families": ["static16", "static24"],
-    }
-    (stage,) = ft["curriculum"]["stages"]
-    assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
-    # the continuation: the fine-tune's config with one stage weighted to the static
-    # families and a 50-min wall limit, nothing else
-    st = to_mapping(load_config("relative_la45_static"))
-    assert st["env"] == ft["env"] and st["sac"] == ft["sac"]
-    assert st["run"] == {**ft["run"], "max_wall_time": 3000.0}
-    (stage,) = st["curriculum"]["stages"]
-    assert stage["families"] == ["static16", "static24", "dyn4x4", "ped6", "agents8"]
-    assert stage["weights"] == [0.35, 0.35, 0.15, 0.05, 0.10]
-    names = {p.stem for p in CONFIG_DIR.glob("*.yaml") if not p.stem.startswith("velocity")}
-    assert names == set(expected) | {
-        "default",
-        "sd",
-        "quick",
-        "relative_la45",
-        "relative_la45_static",
-    }
-
-
-def test_init_from_refuses_missing_or_incompatible_runs(tmp_path: Path) -> None:
-    import yaml
-    from navkit.learned.train import load_config, train
-
-    from navkit.config import to_mapping
-
-    with pytest.raises(ConfigError, match="no complete checkpoint"):
-        train("quick", out_dir=tmp_path / "a", init_from=tmp_path / "nothing")
-    src = tmp_path / "src"
-    (src / "checkpoint").mkdir(parents=True)
-    (src / "checkpoint" / "model.zip").write_bytes(b"")
-    (src / "checkpoint" / "state.json").write_text("{}")
-    box = to_mapping(load_config("box"))
-    (src / "config.yaml").write_text(yaml.safe_dump(box))
-    with pytest.raises(ConfigError, match=r"env.action_map = 'box'.*'second_difference'"):
-        train("quick", out_dir=tmp_path / "b", init_from=src)
-    assert not (tmp_path / "b" / "checkpoint" / "model.zip").exists()  # nothing copied

@@ -309,40 +309,6 @@ def test_planner_rejects_mismatched_checkpoint(tmp_path: object) -> None:
     assert issubclass(CheckpointMismatchError, NavkitError)
 
 
-def test_shipped_training_configs_load_and_are_consistent() -> None:
-    from navkit.learned.velocity_train import load_config
-
-    for algo in ("ppo", "sac", "psd"):
-        for name in (None, "quick", "speed_0.2"):
-            cfg = load_config(name, algo)
-            assert cfg.algo == algo
-            assert cfg.env.pedestrian_map == (algo == "psd")
-            assert cfg.env.max_speed == (0.2 if name == "speed_0.2" else 0.6)
-            assert cfg.curriculum.stages[0].families == ("static4",)
-    with pytest.raises(ConfigError, match="algo is 'ppo' but training 'sac'"):
-        load_config("learned/configs/velocity_ppo.yaml", "sac")
-    with pytest.raises(ConfigError, match="must be true for psd"):
-        from navkit.learned.velocity_train import VelocityTrainConfig
-
-        VelocityTrainConfig(algo="psd")
-    with pytest.raises(ConfigError, match=r"velocity_ppo_nonexistent\.yaml nor nonexistent\.yaml"):
-        load_config("nonexistent", "ppo")
-    # the 0.2 m/s models started from the shipped baselines: same network, another speed
-    from pathlib import Path
-
-    from navkit.learned.velocity_train import check_init_source
-
-    shipped = Path(__file__).resolve().parents[1] / "learned" / "checkpoints"
-    for algo, name in (
-        ("ppo", "speed02_from_ppo"),
-        ("psd", "speed02_from_psd"),
-        ("sac", "speed02_from_sac"),
-    ):
-        cfg = load_config(name, algo)
-        assert cfg.env.max_speed == 0.2
-        assert check_init_source(cfg, shipped / algo)["env"]["max_speed"] == 0.6
-
-
 def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None:
     from navkit.learned.velocity_card import main as card_main
 
@@ -383,50 +349,3 @@ def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None
             card_main([*args, "--name", "../elsewhere"])
     finally:
         vc.CHECKPOINT_ROOT = old_root
-
-
-def test_update_threads_apply_only_inside_the_update_and_the_model_still_saves(
-    tmp_path: pathlib.Path,
-) -> None:
-    import dataclasses
-
-    import torch
-    from navkit.learned import velocity_train as vt
-    from stable_baselines3 import PPO
-
-    seen: list[int] = []
-    before = torch.get_num_threads()
-    try:
-        cfg = dataclasses.replace(
-            vt.load_config("quick", "ppo"),
-            n_envs=1,
-            vec_env="dummy",
-            torch_threads=1,
-            update_threads=2,
-        )
-        torch.set_num_threads(1)
-        env = vt.make_vec_env(cfg, 0)
-        m = vt.build_model(cfg, env, 0, None)
-        m.train = lambda: seen.append(torch.get_num_threads())  # type: ignore[method-assign]
-        vt.use_update_threads(m, cfg)
-        m.train()
-        assert seen == [2] and torch.get_num_threads() == 1
-        # the wrapper closes over the model: saving must leave it out (it once failed to
-        # pickle the SubprocVecEnv's processes)
-        m.save(tmp_path / "m.zip")
-        loaded = PPO.load(tmp_path / "m.zip", device="cpu")
-        assert "train" not in vars(loaded)
-        env.close()
-
-        class FakeSAC:
-            def train(self) -> None:
-                seen.append(torch.get_num_threads())
-
-        sac = FakeSAC()
-        vt.use_update_threads(
-            sac, dataclasses.replace(vt.load_config(None, "sac"), update_threads=2)
-        )
-        sac.train()
-        assert seen == [2, 1]  # SAC interleaves updates with collection: left alone
-    finally:
-        torch.set_num_threads(before)

@@ -1,0 +1,5 @@
+# pathrl/second-difference-final: second-difference.yaml trained on to 213,558 env steps.
+#   navkit train pathrl --config second-difference-final
+base: second-difference
+run:
+  total_env_steps: 213558
