@@ -4,9 +4,9 @@
   :func:`navkit.registry.config_fields` (what ``navkit list --options`` prints) with each
   option's description taken from the attribute docstring under its field in the option
   dataclass.
-* ``models/<name>.md``: the model card of every shipped checkpoint
-  (``learned/checkpoints/pathrl_*.md`` and ``learned/checkpoints/*/MODEL_CARD.md``), added to
-  the navigation under *Models*.
+* ``models/<algorithm>/<name>.md``: the model card of every shipped model
+  (``learned/checkpoints/<algorithm>/<name>/MODEL_CARD.md``, :mod:`navkit.learned.model_store`),
+  added to the navigation under *Models*.
 * the scenario families table of ``scenarios.md`` (the ``<!-- families ... -->`` marker), from
   :data:`navkit.scenarios.FAMILIES` and ``MAP_FAMILIES``, what ``navkit list`` prints.
 * ``cli.md``: ``navkit --help`` and every subcommand's ``--help``, from
@@ -42,10 +42,18 @@ CHECKPOINTS = ROOT / "learned" / "checkpoints"
 REPORTS = ROOT / "reports"
 
 
+ALGORITHMS = ("pathrl", "ppo", "sac", "psd")
+"""The order of the model pages: PathRL's first, then the velocity baselines."""
+
+
 def model_cards() -> list[tuple[str, Path]]:
-    """(page name, card file) of every shipped checkpoint, PathRL's first."""
-    cards = [(p.stem, p) for p in sorted(CHECKPOINTS.glob("pathrl_*.md"))]
-    cards += [(p.parent.name, p) for p in sorted(CHECKPOINTS.glob("*/MODEL_CARD.md"))]
+    """(model name ``<algorithm>/<name>``, card file) of every shipped model, PathRL's first
+    and each algorithm's ``default`` first."""
+    cards = []
+    for algo in ALGORITHMS:
+        found = sorted(CHECKPOINTS.glob(f"{algo}/*/MODEL_CARD.md"))
+        found.sort(key=lambda p: p.parent.name != "default")
+        cards += [(f"{algo}/{p.parent.name}", p) for p in found]
     return cards
 
 
