@@ -197,7 +197,8 @@ def provenance_facts(meta: ModelMetadata) -> list[str]:
         facts.append(f"Gradient steps{last}: {_int(tr['gradient_steps'])}.")
     if chain:
         earlier = [
-            f"  - `{seg.get('command')}`: {_int(seg.get('env_steps'))} env steps, "
+            f"  - `{seg.get('command') or seg.get('run')}`: "
+            f"{_int(seg.get('env_steps'))} env steps, "
             f"{float(seg.get('wall_time_s') or math.nan):,.0f} s"
             for seg in chain
         ]

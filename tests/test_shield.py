@@ -10,6 +10,7 @@ from navkit.learned import shield
 
 from navkit.config import ConfigError
 from navkit.planning import PlannerContext
+from navkit.registry import follower_for
 from navkit.scenarios import RobotSpec, Scenario
 from navkit.sim import Simulation, run_episode
 
@@ -99,7 +100,7 @@ def test_shielded_episodes_repeat_with_the_same_seed() -> None:
 
     sc = make_scenario("static24", SHIELDED_SEED)
     planners = [_planner(shield="true") for _ in range(2)]
-    a, b = (run_episode(sc, p, seed=SHIELDED_SEED)[0] for p in planners)
+    a, b = (run_episode(sc, p, follower_for(p), seed=SHIELDED_SEED)[0] for p in planners)
     assert planners[0].shield_events  # the shield stepped in (drew candidates)
     assert planners[0].shield_events == planners[1].shield_events
     assert a.outcome == b.outcome
