@@ -216,7 +216,11 @@ SUBCOMMANDS: dict[str, tuple[str, str, str]] = {
         "add_compare_parser",
         "compare planners on the same episodes; print the paper's table",
     ),
-    "train": ("navkit.train_cli", "add_train_parser", "train a policy (pathrl, ppo, sac, psd)"),
+    "train": (
+        "navkit.learned.train_cli",
+        "add_train_parser",
+        "train a policy (pathrl, sac, ppo, psd)",
+    ),
     "ros": (
         "navkit.ros.cli",
         "add_ros_parser",

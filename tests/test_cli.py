@@ -31,7 +31,9 @@ def test_run_empty_reaches_goal_and_plots(tmp_path, capsys):
     assert out.stat().st_size > 1000
 
 
-_PPO_CHECKPOINT = Path(__file__).resolve().parents[1] / "learned" / "checkpoints" / "ppo"
+_PPO_CHECKPOINT = (
+    Path(__file__).resolve().parents[1] / "learned" / "checkpoints" / "ppo" / "default"
+)
 
 
 @pytest.mark.parametrize(
@@ -50,7 +52,7 @@ _PPO_CHECKPOINT = Path(__file__).resolve().parents[1] / "learned" / "checkpoints
         ),
         (
             ["train", "psd", "--init-from", "nowhere", "--out", "never-written"],
-            "nowhere is not a checkpoint folder",
+            "checkpoint 'nowhere' does not exist",
         ),
     ],
 )

@@ -76,15 +76,15 @@ REGISTRY_CALLS = frozenset({"register_planner", "register_follower"})
 IMPORT_CALLS = frozenset({"import_module", "__import__", "find_spec"})
 
 KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
-    ("navkit.train_cli", "navkit.learned.train"): "issue 17: the training CLI leaves the core",
-    ("navkit.train_cli", "navkit.learned.velocity_train"): (
-        "issue 17: the training CLI leaves the core"
+    **{
+        ("navkit.learned.heldout", f"navkit.evaluation.{m}"): (
+            "issue 17: the names the cards need become evaluation's public API"
+        )
+        for m in ("manifest", "harness", "provenance", "store", "tables")
+    },
+    ("navkit.learned.model_card", "navkit.evaluation.report_paper"): (
+        "issue 17: the names the cards need become evaluation's public API"
     ),
-    ("navkit.learned.pathrl_planner", "navkit._kernels"): (
-        "issue 17: the PathRL shield uses the core's public geometry"
-    ),
-    ("navkit.heldout", "navkit.learned"): "issue 17: held-out evaluation moves to navkit.learned",
-    ("navkit.digest", "navkit.learned"): "issue 17: the checkpoint hash moves to navkit.learned",
 }
 """(importer, imported module) -> the issue that removes it."""
 
@@ -343,7 +343,7 @@ def test_rules_flag_what_they_forbid(monkeypatch: pytest.MonkeyPatch) -> None:
         *imports_of("navkit.learned.card3", "from navkit._kernels import laser_scan\n"),
         *imports_of("navkit.cli", "from navkit.learned.train_cli import add_train_parser\n"),
         *imports_of("navkit.world", "from navkit import _kernels\n"),  # _kernels: core too
-        *imports_of("navkit.learned.card4", "from navkit.heldout import evaluate\n"),
+        *imports_of("navkit.learned.card4", "from navkit.metrics import summarise\n"),
     ]
     monkeypatch.setattr(sys.modules[__name__], "IMPORTS", fake)
     found = violations()
@@ -354,5 +354,5 @@ def test_rules_flag_what_they_forbid(monkeypatch: pytest.MonkeyPatch) -> None:
         "rule 3",
         "rule 5",
     ]
-    assert ("navkit.heldout", "navkit.learned") in found
+    assert ("navkit.metrics", "navkit.learned") in found
     assert ("navkit.cli", "navkit.learned.train_cli") not in found  # the entry point
