@@ -131,3 +131,15 @@ def test_subcommands_load_only_when_run():
     for name, (_module, _hook, help_) in SUBCOMMANDS.items():
         assert full[name] == help_
         assert helps(build_parser(name)) == full
+
+
+def test_demo_is_a_navkit_compare_run(tmp_path):
+    from navkit import demo
+    from navkit.cli import build_parser
+    from navkit.registry import planner_ids
+    from navkit.scenarios import is_family
+
+    args = build_parser("compare").parse_args(demo.compare_argv(2, str(tmp_path)))
+    assert args.episodes == 2 and args.out == str(tmp_path)
+    assert set(args.planners.split(",")) <= set(planner_ids())
+    assert all(is_family(s) for s in args.scenarios.split(","))
