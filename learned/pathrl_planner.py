@@ -24,13 +24,13 @@ from __future__ import annotations
 
 import functools
 import math
-from collections import deque
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from navkit.learned import bezier, model_store
+from navkit.learned.env_base import FrameStack
 from navkit.learned.model_store import (
     METADATA_FILE,
     CheckpointError,
@@ -44,7 +44,6 @@ from navkit.learned.model_store import (
 )
 from navkit.learned.model_store import write_metadata as write_model_metadata
 from navkit.learned.pathrl_env import (
-    N_FRAMES,
     PathRLEnvConfig,
     action_space,
     observation_space,
@@ -214,10 +213,6 @@ class PathRLPlanner(Planner):
         vec = self.env_config.frame_vector(obs.relative_goal, obs.state.delta, self._robot)
         return np.asarray(obs.costmap, dtype=np.uint8), vec
 
-    def _policy_obs(self) -> dict[str, np.ndarray]:
-        cms, gs = zip(*self._frames, strict=True)
-        return {"costmap": np.stack(cms), "goal": np.concatenate(gs).astype(np.float32)}
-
     def act(self, policy_obs: dict[str, np.ndarray]) -> FloatArray:
         """Deterministic action in [-1, 1]^3 for a policy observation (batch of one)."""
         import torch
@@ -229,7 +224,8 @@ class PathRLPlanner(Planner):
 
     # -- planner API ---------------------------------------------------------------------
     def _reset(self, ctx: PlannerContext) -> None:
-        self._frames: deque[tuple[np.ndarray, np.ndarray]] = deque(maxlen=N_FRAMES)
+        self._frames: FrameStack | None = None
+        """The policy's frame history (as in training), made at the first plan."""
         self._walls = ctx.scenario.walls
         self._robot = ctx.robot
         if self.config.speed_from_robot:
@@ -241,20 +237,17 @@ class PathRLPlanner(Planner):
         changed (``no_escape``: depth 2 found clear paths but none with a clear next one)."""
         self._rng = np.random.default_rng(ctx.seed)
 
-    def _push_initial(self, obs: Observation) -> None:
-        f = self._frame(obs)
-        for _ in range(N_FRAMES):
-            self._frames.append(f)
-
     def _plan(self, obs: Observation) -> PlanResult:
-        if not self._frames:
-            self._push_initial(obs)
+        if self._frames is None:
+            cm, vec = self._frame(obs)
+            self._frames = FrameStack(cm.shape[0], vec.size)
+            self._frames.reset(cm, vec)
         elif self.env_config.frames == "path" or obs.time == 0.0:
-            self._frames.append(self._frame(obs))
+            self._frames.push(*self._frame(obs))
         elif self._last_sensor_time != obs.time:
-            self._frames.append(self._frame(obs))
+            self._frames.push(*self._frame(obs))
         self._last_sensor_time = obs.time
-        policy_obs = self._policy_obs()
+        policy_obs = self._frames.observation()
         a = self.act(policy_obs)
         if self.config.shield:
             a = self._shielded(obs, policy_obs, a)
@@ -389,8 +382,9 @@ class PathRLPlanner(Planner):
     def wants_replan(self, obs: Observation) -> bool:
         """Safety interruption: True when the footprint is within ``safety_distance`` of an
         obstacle, wall or agent. Sensor-frame checkpoints also record this step's frame."""
-        if self.env_config.frames == "sensor" and obs.costmap is not None and self._frames:
-            self._frames.append(self._frame(obs))
+        sensor = self.env_config.frames == "sensor"
+        if sensor and obs.costmap is not None and self._frames is not None:
+            self._frames.push(*self._frame(obs))
             self._last_sensor_time = obs.time
         return self.clearance(obs) < self.safety
 
