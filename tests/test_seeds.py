@@ -7,8 +7,10 @@ import itertools
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from navkit.evaluation.manifest import build_manifest, episode_seed
+from navkit.learned import ENVIRONMENTS  # importing it registers the learning environments
 
-from navkit.config import NavkitError
+from navkit.config import ConfigError, NavkitError
 from navkit.scenarios import FAMILIES, MAP_FAMILIES, MAP_ROUTES
 from navkit.seeds import SPLITS, plan_for, seed_range, split_of, split_seeds
 
@@ -125,8 +127,6 @@ def test_bad_input_is_one_clear_error() -> None:
 def test_manifest_seeds_are_distinct_test_seeds(
     base_seed: int, families: list[str], episodes: int
 ) -> None:
-    from navkit.evaluation.manifest import build_manifest, episode_seed
-
     m = build_manifest(families, episodes, base_seed)
     for f in families:
         seeds = [e.seed for e in m if e.scenario == f]
@@ -136,10 +136,6 @@ def test_manifest_seeds_are_distinct_test_seeds(
 
 
 def test_manifest_covers_the_whole_test_range_and_no_more() -> None:
-    from navkit.evaluation.manifest import build_manifest
-
-    from navkit.config import ConfigError
-
     test = seed_range("test", "static16")
     m = build_manifest(["static16"], len(test), seed=5)
     assert sorted(e.seed for e in m) == list(test)
@@ -148,9 +144,26 @@ def test_manifest_covers_the_whole_test_range_and_no_more() -> None:
 
 
 def test_manifest_variants_share_their_base_family_seeds() -> None:
-    from navkit.evaluation.manifest import build_manifest
-
     m = build_manifest(["static16", "static16@max_speed=0.4", "static24"], 30, seed=2)
     by = {f: [e.seed for e in m if e.scenario == f] for f in m.scenarios}
     assert by["static16"] == by["static16@max_speed=0.4"]
     assert by["static16"] != by["static24"]  # unrelated orders per family
+
+
+# -- the learning environments draw training scenes from the train range -------------------
+
+
+@pytest.mark.parametrize("env_id", sorted(ENVIRONMENTS))
+@settings(max_examples=3, deadline=None)
+@given(env_seed=st.integers(0, 2**32 - 1))
+def test_learning_envs_train_on_train_seeds(env_id: str, env_seed: int) -> None:
+    import gymnasium as gym
+    import navkit.learned  # noqa: F401  (registers the environments)
+
+    env = gym.make(env_id)
+    try:
+        _, info = env.reset(seed=env_seed)
+        seeds = [info["scene_seed"]] + [env.reset()[1]["scene_seed"] for _ in range(2)]
+    finally:
+        env.close()
+    assert [split_of(s, info["family"]) for s in seeds] == ["train"] * 3
