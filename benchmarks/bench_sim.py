@@ -1,8 +1,11 @@
 """Simulator step timings (``make bench``): median and p95 over many steps, one process.
 
 Measures one control step of a static-16 scene: robot step + collision/clearance check +
-the 180-degree laser (the observation), with and without the 84x84 costmap; and the full
-closed loop with the straight planner and pure pursuit.
+the 180-degree laser (the observation), with and without the 84x84 costmap; the same for
+the 8 robots of agents8; and the crowd scenes: dyn4x4 (4 static obstacles, 2 ORCA and 2
+social-force pedestrians) and ped6 against static16 in the same loop (observe with the
+costmap, then step), with the ratio of the medians (issue target: dyn4x4 <= 1.5x).
+``--crowd-only`` runs just that comparison (for a before/after run of two trees).
 """
 
 from __future__ import annotations
@@ -63,7 +66,11 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--crowd-only", action="store_true", help="only the crowd-step ratio")
     args = ap.parse_args()
+    if args.crowd_only:
+        crowd_ratio(args.steps, args.seeds)
+        return
     # Warm up numpy paths.
     bench_step("static16", True, 50, 1)
     for fam in ("static16", "static24"):
@@ -75,6 +82,12 @@ def main() -> None:
         s = bench_multi("agents8", args.steps // 4, args.seeds, cm)
         label = "agents8 (8 robots) step + laser" + (" + costmap" if cm else "")
         print(f"{label:<36} {_stats(s)}")
+    crowd_ratio(args.steps, args.seeds)
+
+
+def crowd_ratio(steps: int, seeds: int) -> None:
+    """static16, dyn4x4 and ped6 through the same loop, interleaved in blocks so that the
+    machine's drift hits all three alike; the ratio of medians to static16's."""
     import importlib.util
 
     missing = [
@@ -83,10 +96,20 @@ def main() -> None:
         if importlib.util.find_spec(m) is None
     ]
     if missing:  # the crowd models are a separate module set; say so rather than fail
-        print(f"dyn4x4 skipped: {missing} not installed")
-    else:
-        s = bench_multi("dyn4x4", args.steps // 2, args.seeds, True)
-        print(f"{'dyn4x4 step + laser + costmap':<36} {_stats(s)}")
+        print(f"crowd scenes skipped: {missing} not installed")
+        return
+    fams = ("static16", "dyn4x4", "ped6")
+    for fam in fams:  # warm-up: kernels load from their cache
+        bench_multi(fam, 20, 1, True)
+    samples: dict[str, list[float]] = {f: [] for f in fams}
+    for _block in range(5):
+        for fam in fams:
+            samples[fam] += bench_multi(fam, steps // 5, seeds, True)
+    base = float(np.median(samples["static16"]))
+    for fam in fams:
+        label = f"{fam} step + laser + costmap"
+        ratio = float(np.median(samples[fam])) / base
+        print(f"{label:<36} {_stats(samples[fam])}  {ratio:4.2f}x static16")
 
 
 if __name__ == "__main__":

@@ -21,6 +21,13 @@ from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_g
 from navkit.geometry import FloatArray
 from navkit.maps import OccupancyMap
 
+_NO_DISCS: tuple[FloatArray, FloatArray, FloatArray, tuple[str, ...]] = (
+    np.zeros((0, 2)),
+    np.zeros((0, 2)),
+    np.zeros(0),
+    (),
+)
+
 GRID_CLEARANCE_CAP = 2.0
 """Clearances [m] to a map's cells are exact up to this distance (a lower bound beyond)."""
 
@@ -53,6 +60,8 @@ class World:
         self.grid = grid
         # What reactive agents see as static boxes: the scene's and, with a map, its cells.
         self.agent_rects = self.rects if grid is None else np.concatenate((self.rects, grid.rects))
+        self._discs_src: list[FloatArray] = []
+        self._discs = _NO_DISCS
 
     @classmethod
     def from_scenario(cls, scenario: object, rng: np.random.Generator) -> World:
@@ -78,38 +87,61 @@ class World:
     # -- agents --------------------------------------------------------------------------
     def agent_discs(self) -> tuple[FloatArray, FloatArray, FloatArray, tuple[str, ...]]:
         """All agents' positions ``(N, 2)`` [m], velocities ``(N, 2)`` [m/s], radii ``(N,)``
-        [m] and kinds, concatenated over groups."""
-        if not self.groups:
-            return np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), ()
-        if len(self.groups) == 1:
-            g = self.groups[0]
+        [m] and kinds, concatenated over groups (the arrays are shared: do not write to them).
+
+        Several groups' arrays are concatenated once per state of the groups: a group
+        moves by assigning new arrays (:meth:`navkit.agents.AgentGroup.step`), so the cache
+        is current while every group still holds the arrays it was made from."""
+        groups = self.groups
+        if not groups:
+            return _NO_DISCS
+        if len(groups) == 1:
+            g = groups[0]
             return g.positions, g.velocities, g.radii, tuple(g.kinds)
-        return (
-            np.concatenate([g.positions for g in self.groups]),
-            np.concatenate([g.velocities for g in self.groups]),
-            np.concatenate([g.radii for g in self.groups]),
-            tuple(k for g in self.groups for k in g.kinds),
+        src = self._discs_src
+        if len(src) == 3 * len(groups):
+            k = 0
+            for g in groups:
+                if src[k] is not g.positions or src[k + 1] is not g.velocities:
+                    break
+                if src[k + 2] is not g.radii:
+                    break
+                k += 3
+            else:
+                return self._discs
+        self._discs = (
+            np.concatenate([g.positions for g in groups]),
+            np.concatenate([g.velocities for g in groups]),
+            np.concatenate([g.radii for g in groups]),
+            tuple(k for g in groups for k in g.kinds),
         )
+        self._discs_src = [a for g in groups for a in (g.positions, g.velocities, g.radii)]
+        return self._discs
 
     def step_agents(self, dt: float, robots: ExternalAgents | None = None) -> None:
         """Advance every agent group by ``dt`` [s]. Each group sees the static world, the
-        ``robots`` (if given) and the other groups' agents as external discs."""
-        if not self.groups:
+        ``robots`` (if given) and the other groups' agents as they were before this step,
+        as external discs (robots first, then the other groups in order)."""
+        groups = self.groups
+        if not groups:
             return
         robots = robots or ExternalAgents()
-        snapshot = [(g.positions.copy(), g.velocities.copy(), g.radii) for g in self.groups]
-        for gi, g in enumerate(self.groups):
-            others_p = [robots.positions] + [s[0] for j, s in enumerate(snapshot) if j != gi]
-            others_v = [robots.velocities] + [s[1] for j, s in enumerate(snapshot) if j != gi]
-            others_r = [robots.radii] + [s[2] for j, s in enumerate(snapshot) if j != gi]
-            ctx = AgentContext(
-                self.circles,
-                self.agent_rects,
-                self.bounds,
-                ExternalAgents(
-                    np.concatenate(others_p), np.concatenate(others_v), np.concatenate(others_r)
-                ),
+        if len(groups) == 1:
+            groups[0].step(dt, AgentContext(self.circles, self.agent_rects, self.bounds, robots))
+            return
+        # Every context is built before any group moves: the concatenations are the snapshot.
+        pos = [g.positions for g in groups]
+        vel = [g.velocities for g in groups]
+        rad = [g.radii for g in groups]
+        ctxs = []
+        for gi in range(len(groups)):
+            ext = ExternalAgents(
+                np.concatenate([robots.positions, *pos[:gi], *pos[gi + 1 :]]),
+                np.concatenate([robots.velocities, *vel[:gi], *vel[gi + 1 :]]),
+                np.concatenate([robots.radii, *rad[:gi], *rad[gi + 1 :]]),
             )
+            ctxs.append(AgentContext(self.circles, self.agent_rects, self.bounds, ext))
+        for g, ctx in zip(groups, ctxs, strict=True):
             g.step(dt, ctx)
 
     # -- queries -------------------------------------------------------------------------
