@@ -10,20 +10,9 @@ import argparse
 import shlex
 from typing import Any
 
+from navkit.cli import nonnegative_int, positive_int
+
 ALGOS = ("pathrl", "sac", "ppo", "psd")
-
-
-def _int_at_least(lo: int) -> Any:
-    def parse(text: str) -> int:
-        try:
-            v = int(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
-        return v
-
-    return parse
 
 
 def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
@@ -37,11 +26,9 @@ def add_train_parser(subparsers: Any) -> argparse.ArgumentParser:
         help="YAML file or bundled config name (learned/configs/<algo>/<name>.yaml; "
         "default: default)",
     )
-    p.add_argument("--seed", type=_int_at_least(0), default=None, help="override run.seed")
+    p.add_argument("--seed", type=nonnegative_int, default=None, help="override run.seed")
     p.add_argument("--out", default=None, help="output folder (default runs/<algo>)")
-    p.add_argument(
-        "--steps", type=_int_at_least(1), default=None, help="override run.total_env_steps"
-    )
+    p.add_argument("--steps", type=positive_int, default=None, help="override run.total_env_steps")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument(
         "--no-resume",

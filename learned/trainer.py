@@ -469,86 +469,55 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
     from navkit.learned.networks import policy_kwargs
 
     n = cfg.network
-    cls = model_class(cfg)
+    extra: dict[str, Any] = {}
     if cfg.ppo is not None:
-        p = cfg.ppo
         kw = policy_kwargs(n.features_dim, n.net_arch, True, n.channels)
         kw["net_arch"] = {"pi": list(n.net_arch), "vf": list(n.net_arch)}
-        kw["log_std_init"] = p.log_std_init
-        return cls(
-            "MultiInputPolicy",
-            env,
-            n_steps=p.n_steps,
-            batch_size=p.batch_size,
-            n_epochs=p.n_epochs,
-            learning_rate=p.learning_rate,
-            gamma=p.gamma,
-            gae_lambda=p.gae_lambda,
-            clip_range=p.clip_range,
-            ent_coef=p.ent_coef,
-            vf_coef=p.vf_coef,
-            max_grad_norm=p.max_grad_norm,
-            target_kl=p.target_kl or None,
-            policy_kwargs=kw,
-            seed=cfg.run.seed,
-            device="cpu",
-            verbose=0,
-        )
-    s = cfg.sac
-    assert s is not None
-    extra: dict[str, Any] = {}
-    if s.n_steps > 1:
-        from navkit.learned.replay import DictNStepReplayBuffer
+        kw["log_std_init"] = cfg.ppo.log_std_init
+    else:
+        assert cfg.sac is not None
+        kw = policy_kwargs(n.features_dim, n.net_arch, cfg.sac.shared_encoder, n.channels)
+        if cfg.sac.n_steps > 1:
+            from navkit.learned.replay import DictNStepReplayBuffer
 
-        extra = {
-            "replay_buffer_class": DictNStepReplayBuffer,
-            "replay_buffer_kwargs": {"n_steps": s.n_steps, "gamma": s.gamma},
-        }
-    return cls(
+            extra = {
+                "replay_buffer_class": DictNStepReplayBuffer,
+                "replay_buffer_kwargs": {"n_steps": cfg.sac.n_steps, "gamma": cfg.sac.gamma},
+            }
+    return model_class(cfg)(
         "MultiInputPolicy",
         env,
-        learning_rate=s.learning_rate,
-        buffer_size=s.buffer_size,
-        batch_size=s.batch_size,
-        gamma=s.gamma,
-        tau=s.tau,
-        learning_starts=s.learning_starts,
-        train_freq=s.train_freq,
-        gradient_steps=s.gradient_steps,
-        ent_coef=s.ent_coef,
-        policy_kwargs=policy_kwargs(n.features_dim, n.net_arch, s.shared_encoder, n.channels),
+        **sb3_kwargs(cfg),
+        **extra,
+        policy_kwargs=kw,
         seed=cfg.run.seed,
         device="cpu",
         verbose=0,
-        **extra,
     )
 
 
-def _load_overrides(cfg: TrainConfig) -> dict[str, Any]:
-    """Hyper-parameters of ``cfg`` that a loaded checkpoint takes over (a continued run
-    may change them; the network and buffer sizes stay the checkpoint's)."""
+def sb3_kwargs(cfg: TrainConfig) -> dict[str, Any]:
+    """The algorithm section as stable-baselines3 keyword arguments (the section's fields
+    carry SB3's names; the ones SB3 does not take are applied by :func:`build_model`)."""
     if cfg.ppo is not None:
-        p = cfg.ppo
-        return {
-            "batch_size": p.batch_size,
-            "n_epochs": p.n_epochs,
-            "learning_rate": p.learning_rate,
-            "gamma": p.gamma,
-            "gae_lambda": p.gae_lambda,
-            "ent_coef": p.ent_coef,
-            "vf_coef": p.vf_coef,
-            "max_grad_norm": p.max_grad_norm,
-            "target_kl": p.target_kl or None,
-        }
-    s = cfg.sac
-    assert s is not None
-    return {
-        "learning_rate": s.learning_rate,
-        "batch_size": s.batch_size,
-        "gamma": s.gamma,
-        "tau": s.tau,
-        "gradient_steps": s.gradient_steps,
-    }
+        kw = dataclasses.asdict(cfg.ppo)
+        kw.pop("log_std_init")
+        kw["target_kl"] = cfg.ppo.target_kl or None
+        return kw
+    assert cfg.sac is not None
+    kw = dataclasses.asdict(cfg.sac)
+    for own in ("n_steps", "shared_encoder", "mirror_augment"):
+        kw.pop(own)
+    return kw
+
+
+def _load_overrides(cfg: TrainConfig) -> dict[str, Any]:
+    """Hyper-parameters of ``cfg`` that a loaded checkpoint takes over (a continued run may
+    change them); the replay buffer and the entropy coefficient stay the checkpoint's."""
+    kw = sb3_kwargs(cfg)
+    for kept in ("buffer_size", "ent_coef") if cfg.sac is not None else ():
+        kw.pop(kept)
+    return kw
 
 
 def use_update_threads(model: Any, cfg: TrainConfig) -> None:

@@ -42,7 +42,7 @@ def test_gymnasium_checker_passes(env_id: str) -> None:
 @pytest.mark.parametrize("env_id", IDS)
 def test_same_seed_same_rollout(env_id: str) -> None:
     def rollout(seed: int) -> list[float]:
-        env = _make(env_id)
+        env = _make(env_id, families=["static16", "dyn4x4"])
         env.reset(seed=seed)
         rng = np.random.default_rng(0)
         out: list[float] = []

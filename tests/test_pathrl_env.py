@@ -143,23 +143,6 @@ def test_collision_penalty_and_safety_interruption() -> None:
     assert cut and all(i["control_steps"] == 1 for i in cut)
 
 
-def test_determinism_same_seed() -> None:
-    def run(seed: int) -> list[float]:
-        env = PathRLEnv({"families": ["static16", "dyn4x4"]})
-        env.reset(seed=seed)
-        rng = np.random.default_rng(0)
-        out = []
-        for _ in range(15):
-            obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
-            out += [r, float(obs["goal"].sum()), float(obs["costmap"].sum())]
-            if term or trunc:
-                env.reset()
-        return out
-
-    assert run(3) == run(3)
-    assert run(3) != run(4)
-
-
 def test_sensor_frames_are_last_control_steps() -> None:
     env = PathRLEnv({"frames": "sensor"})
     env.reset(options={"scenario": _scene(goal_x=8.0)})

@@ -158,22 +158,6 @@ def test_frame_history_shifts_and_velocity_entries() -> None:
     assert o2["goal"][10] == pytest.approx(info["delta"] / 0.785, rel=1e-5)
 
 
-def test_same_seed_same_rollout() -> None:
-    def rollout() -> list[float]:
-        env = VelocityEnv(VelocityEnvConfig(families=("static4", "dyn4x4")))
-        env.reset(seed=11)
-        rng = np.random.default_rng(0)
-        out = []
-        for _ in range(150):
-            o, r, te, tr, _ = env.step(rng.uniform(-1, 1, 2))
-            out.append(r + float(o["goal"].sum()))
-            if te or tr:
-                env.reset()
-        return out
-
-    assert rollout() == rollout()
-
-
 def test_set_stage_changes_families() -> None:
     env = VelocityEnv(VelocityEnvConfig(families=("static4",)))
     env.reset(seed=0)
