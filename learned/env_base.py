@@ -19,10 +19,10 @@ What the base does:
   ``scenario`` (the scene's name).
 * **Stepping the world.** Robot 0 is the learner's; other robots of a scene (``agents8``)
   follow the straight line to their goals with a path follower (non-reactive peers). One
-  control step (:meth:`LearningEnv._advance`) steps the :class:`navkit.sim.Simulation` with
-  every robot's command, retires peers that collided or arrived, and classifies robot 0's
-  outcome with the simulator's :class:`navkit.sim.Outcome` values; the episode times out
-  after ``round(time_limit / dt)`` control steps.
+  control step (:meth:`LearningEnv._advance`) is the simulator's episode step
+  (:func:`navkit.sim.advance`, as in :func:`navkit.sim.run_episode`) with every robot's
+  command: a collision or arrival ends a robot with its :class:`navkit.sim.Outcome`; the
+  episode times out after ``round(time_limit / dt)`` control steps.
 * **Frames.** :class:`FrameStack` keeps the last ``N_FRAMES`` costmaps and goal vectors,
   oldest first; the first frame of an episode fills the whole history.
 * **Step results.** :meth:`LearningEnv.step` sums the subclass's reward terms (in their
@@ -47,7 +47,7 @@ from navkit.robot import RobotState
 from navkit.scenarios import FAMILIES, Scenario, make_scenario
 from navkit.seeds import seed_range
 from navkit.sensing import SensorConfig, relative_goal
-from navkit.sim import Outcome, Simulation, StepReport
+from navkit.sim import Outcome, Simulation, StepReport, advance
 
 N_FRAMES = 3
 """Frames in an observation (the paper's three)."""
@@ -284,18 +284,13 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         assert sim is not None
         cmds = self._peer_commands()
         cmds[0] = command
-        rep = sim.step(cmds)
-        for j in range(1, len(sim.robots)):
-            if sim.active[j] and (rep.collision[j] is not None or rep.reached[j]):
-                sim.active[j] = False
-        kind = rep.collision[0]
-        if kind is not None:
-            return rep, Outcome("collision_" + kind).value
-        if rep.reached[0]:
-            return rep, Outcome.SUCCESS.value
+        res = advance(sim, cmds)  # the simulator's step rule of an episode
+        ended = res.ended[0]
+        if ended is not None:
+            return res.report, ended.value
         if sim.steps >= self._limit:
-            return rep, Outcome.TIMEOUT.value
-        return rep, None
+            return res.report, Outcome.TIMEOUT.value
+        return res.report, None
 
     def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray, RobotState]:
         """Robot 0's costmap ``(n, n)`` uint8, relative goal ``(x, y, alpha)`` [m, m, rad]
