@@ -108,3 +108,32 @@ def test_a_killed_run_resumes_from_its_checkpoint(algo: str, tmp_path: Path) -> 
     final_state = json.loads(state.read_text())
     assert final_state["curriculum"]["history"][0]["env_steps"] <= final_state["num_timesteps"]
     assert final_state["wall_time_s"] > 0
+
+
+def test_a_chain_of_runs_is_one_command(tmp_path: Path) -> None:
+    cfg = tmp_path / "chain.yaml"
+    cfg.write_text(
+        "base: quick\n"
+        "chain:\n"
+        "  - {name: first, run: {total_env_steps: 300}}\n"
+        "  - {name: second, carry: checkpoint, run: {total_env_steps: 200}}\n"
+        "carry: weights\n"
+        "run: {total_env_steps: 200}\n"
+    )
+    out = tmp_path / "out"
+    assert _train("sac", "--config", str(cfg), "--out", str(out)) == 0
+
+    def steps(folder: Path) -> int:
+        return int(json.loads((folder / "checkpoint" / "state.json").read_text())["num_timesteps"])
+
+    # checkpoint carry: the counters go on (300 -> 500); weights carry: they start again
+    assert (steps(out / "first"), steps(out / "second"), steps(out)) == (300, 500, 200)
+    meta = model_store.read_metadata(out / "final", "sac")
+    assert meta.env_steps == 300 + 200 + 200
+    assert [c["run"] for c in meta.training["chain"]] == ["first", "second"]
+    assert [c["carry"] for c in meta.training["chain"]] == [None, "checkpoint"]
+    assert meta.training["init_from"]["source"] == str(out / "second" / "final")
+    # again: the finished runs are not run again
+    before = (out / "first" / "final" / "model.zip").stat().st_mtime_ns
+    assert _train("sac", "--config", str(cfg), "--out", str(out)) == 0
+    assert (out / "first" / "final" / "model.zip").stat().st_mtime_ns == before
