@@ -71,7 +71,7 @@ def test_init_from_a_shipped_model_starts_from_its_weights(algo: str, tmp_path: 
     from stable_baselines3.common.save_util import load_from_zip_file
 
     def policy(p: Path) -> dict[str, torch.Tensor]:
-        return dict(load_from_zip_file(p, device="cpu")[1]["policy"])  # type: ignore[index]
+        return dict(load_from_zip_file(p, device="cpu")[1]["policy"])
 
     trained, source = policy(out / "final" / "model.zip"), policy(src / "model.zip")
     key = next(k for k in trained if k.endswith("cnn.1.weight"))
