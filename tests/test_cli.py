@@ -84,15 +84,17 @@ def test_run_a_variant_drives_under_its_speed_limit(capsys, monkeypatch):
 
     seen = []
     real = navkit.sim.run_episode
-    monkeypatch.setattr(
-        navkit.sim, "run_episode", lambda *a, **k: seen.append(real(*a, **k)) or seen[-1]
-    )
+
+    def recording(*a, **k):
+        seen.append(real(*a, **k))
+        return seen[-1]
+
+    monkeypatch.setattr(navkit.sim, "run_episode", recording)
     argv = ["run", "--planner", "straight", "--scenario", "empty@max_speed=0.4", "--seed", "2"]
     assert main(argv) == 0
     assert "scenario empty-2@max_speed=0.4" in capsys.readouterr().out
     (ep,) = seen[0]
-    v = ep.commands[:, 0]
-    assert ep.success and v.max() == pytest.approx(0.4)
+    assert ep.success and ep.commands[:, 0].max() == pytest.approx(0.4)
     (fast,) = real(*_straight_on("empty", 2))
     assert fast.commands[:, 0].max() == pytest.approx(0.6)  # the default robot's limit
     assert ep.duration > fast.duration * 1.3
