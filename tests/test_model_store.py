@@ -122,3 +122,35 @@ def test_a_checkpoint_of_another_algorithm_or_layout_is_a_mismatch(
         load_checkpoint(str(copy), "sac")
     with pytest.raises(CheckpointError, match=r"'nonexistent' does not exist.*pathrl/default"):
         load_checkpoint("nonexistent", "pathrl")
+
+
+PATHRL_SD = {"observe_steering": False, "action_map": "second_difference"}
+"""A PathRL env config without the steering in its goal vector (9 numbers, not 12)."""
+
+
+@pytest.mark.parametrize(
+    ("algo", "change", "built"),
+    [
+        ("pathrl", PATHRL_SD, r"builds observation \{'costmap': \[3, 84, 84\], 'goal': \[9\]\}"),
+        ("ppo", {"pedestrian_map": True}, r"builds observation \{'costmap': \[6, 84, 84\]"),
+    ],
+)
+def test_planners_refuse_an_env_config_that_builds_another_layout(
+    tmp_path: Path, algo: str, change: dict[str, object], built: str
+) -> None:
+    from navkit.evaluation.provenance import collect_provenance
+
+    from navkit.registry import make_planner
+
+    copy = tmp_path / "m"
+    shutil.copytree(model_folder(f"{algo}/default"), copy)
+    planner = make_planner(f"{algo}:checkpoint={copy}")
+    assert collect_provenance(planner, None).checkpoint_hash == checkpoint_hash(
+        copy / "model.zip"
+    )  # the store key of its episodes is the model's hash
+    meta = json.loads((copy / METADATA_FILE).read_text())
+    meta["env"].update(change)  # weights and their recorded layout unchanged
+    (copy / METADATA_FILE).write_text(json.dumps(meta))
+    cls = type(planner)
+    with pytest.raises(CheckpointMismatchError, match=built):
+        cls(checkpoint=str(copy))
