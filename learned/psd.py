@@ -18,7 +18,7 @@ What is reproduced here
   * training with PPO (stable-baselines3), the same curriculum and reward as the PPO
     baseline. The shipped model starts from the trained PPO baseline's weights,
     the pedestrian-map channels entering the first convolution with zero weights
-    (``navkit train psd --config from_ppo --init-from learned/checkpoints/ppo``), and trains on
+    (``navkit train psd --config default``, a chain that trains PPO first), and trains on
     the dynamic stage: two from-scratch PSD runs of 60 min had not left the first stage, and the
     PPO run needed 168 min to learn the static scenes;
   * the output adapted to Ackermann steering as the PathRL paper did: (v, front-wheel angle)

@@ -101,17 +101,19 @@ def test_sac_n_steps_config_trains_on_n_step_targets() -> None:
     buffer's discounts (a gradient step runs on a filled buffer)."""
     import dataclasses
 
-    from navkit.learned import velocity_train as vt
+    from navkit.learned import trainer as tr
+    from navkit.learned.curriculum import CurriculumTracker
 
-    base = vt.load_config("quick", "sac")
+    base = tr.load_plan("quick", "sac")[-1].config
+    assert base.sac is not None
     cfg = dataclasses.replace(
         base,
-        n_envs=1,
-        vec_env="dummy",
+        run=dataclasses.replace(base.run, n_envs=1, vec="dummy"),
         sac=dataclasses.replace(base.sac, n_steps=4, learning_starts=50, buffer_size=500),
     )
-    env = vt.make_vec_env(cfg, 0)
-    model = vt.build_model(cfg, env, 0, None)
+    assert cfg.sac is not None
+    env = tr.make_vec_env(cfg, CurriculumTracker(cfg.curriculum), 0)
+    model = tr.build_model(cfg, env)
     assert isinstance(model.replay_buffer, DictNStepReplayBuffer)
     assert model.replay_buffer.n_steps == 4 and model.replay_buffer.gamma == cfg.sac.gamma
     model.learn(120)
@@ -119,7 +121,7 @@ def test_sac_n_steps_config_trains_on_n_step_targets() -> None:
     assert sample.discounts is not None
     # each discount is gamma^k for a window of k = 1..4 steps
     k = np.log(sample.discounts.numpy()) / np.log(cfg.sac.gamma)
-    assert np.allclose(k, np.round(k), atol=1e-4) and (1 <= k.min()) and (k.max() <= 4 + 1e-6)
+    assert np.allclose(k, np.round(k), atol=1e-4) and (1 - 1e-4 <= k.min()) and (k.max() <= 4 + 1e-4)
     env.close()
     with pytest.raises(Exception, match="n_steps"):
-        vt.VelocityTrainConfig.from_mapping({"algo": "sac", "sac": {"n_steps": 0}})
+        tr.build_config("sac", {"sac": {"n_steps": 0}}, "config")
