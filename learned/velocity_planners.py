@@ -36,8 +36,7 @@ from navkit.learned.model_store import (
     checkpoint_hash,
     load_checkpoint,
     load_model,
-    space_layout,
-    write_metadata,
+    save_model,
 )
 from navkit.learned.velocity_env import (
     FrameHistory,
@@ -87,33 +86,26 @@ class LoadedPolicy:
         return self.weights.parent
 
 
-MODEL_CLASSES = {"ppo": "PPO", "psd": "PPO", "sac": "SAC"}
-"""The SB3 class each algorithm's weights are saved as by default."""
-
-
 def save_checkpoint_folder(
     model: Any, algo: str, env_config: VelocityEnvConfig, folder: str | Path, **extra: Any
 ) -> Path:
-    """Write ``model.zip`` and ``metadata.json`` to ``folder`` (a loadable model folder);
-    ``extra`` are further :class:`~navkit.learned.model_store.ModelMetadata` fields, the rest
-    goes to its ``training`` record."""
-    out = Path(folder)
-    out.mkdir(parents=True, exist_ok=True)
-    model.save(out / "model.zip")
-    fields = {"command", "config_hash", "seed", "env_steps", "wall_time_s", "git_commit"}
-    known = {k: v for k, v in extra.items() if k in fields}
-    training = {k: v for k, v in extra.items() if k not in fields}
-    meta = ModelMetadata(
+    """Write ``model.zip`` and ``metadata.json`` to ``folder`` (a loadable model folder) with
+    :func:`navkit.learned.model_store.save_model`; ``extra`` are further metadata fields
+    (``command``, ``seed``, ``env_steps``, ``wall_time_s``), the rest goes to its ``training``
+    record."""
+    fields = ("command", "seed", "env_steps", "wall_time_s")
+    return save_model(
+        folder,
+        model,
         algorithm=algo,
-        model_class=type(model).__name__,
         env=env_config.to_mapping(),
-        layout=space_layout(model.observation_space, model.action_space),
-        command=str(known.pop("command", "")),
-        training=training,
-        **known,
+        command=str(extra.pop("command", "")),
+        config=None,
+        seed=extra.pop("seed", None),
+        env_steps=extra.pop("env_steps", None),
+        wall_time_s=extra.pop("wall_time_s", None),
+        training={k: v for k, v in extra.items() if k not in fields},
     )
-    write_metadata(out, meta)
-    return out
 
 
 def load_policy(
