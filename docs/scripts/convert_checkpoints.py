@@ -83,10 +83,17 @@ RENAMES = {
 }
 """Old checkpoint tags -> model names, for the card records' prose (commands as run keep
 their words)."""
-REMOVED = {
-    "stage1": "the box run's checkpoint after its static stage (not shipped)",
-    "utd8": "the SAC without n-step returns (not shipped)",
+REMOVED = {"stage1": "not shipped", "utd8": "not shipped"}
+"""Old tags of models that no longer ship -> what the prose says instead."""
+SENTENCES = {
+    "The run's record (`env_config.json`) names its source folder as `learned/checkpoints/sac`; "
+    "the source is the model in `learned/checkpoints/sac_utd8`, as the command above says.": (
+        "The run's record (`metadata.json`, `training.init_from`) names its source folder as "
+        "`learned/checkpoints/sac`, where the SAC without n-step returns (not shipped) was then; "
+        "the command above names that model."
+    ),
 }
+"""Whole sentences of the card records that the renaming alone would make wrong."""
 
 
 def from_scratch_command(name: str) -> str:
@@ -106,13 +113,20 @@ def _rename_text(text: str, algo: str) -> str:
         new = RENAMES.get(tag, tag)
         return f"{m.group(1)}checkpoint={new.rpartition('/')[2]}"
 
+    for before, after in SENTENCES.items():
+        text = text.replace(before, after)
+    removed = "|".join(REMOVED)
+    text = re.sub(rf"\(`[a-z]+:checkpoint=({removed})`\)", "(not shipped)", text)
+    text = re.sub(rf"`[a-z]+:checkpoint=({removed})`", "a model that is not shipped", text)
     text = text.replace(
         "`python -m navkit.learned.model_card learned/checkpoints/pathrl_default.zip "
         "--options shield=true`",
         "`python -m navkit.learned.model_card evaluate pathrl:shield=true`",
     )
     text = re.sub(r"`learned/checkpoints/(sac_utd8|pathrl_stage1\.zip)`", "(not shipped)", text)
-    text = re.sub(r"`learned/checkpoints/(ppo|sac|psd)`", r"`learned/checkpoints/\1/default`", text)
+    text = re.sub(  # a path in prose, not one a record names ("..., where ... was then")
+        r"`learned/checkpoints/(ppo|sac|psd)`(?!, where)", r"`learned/checkpoints/\1/default`", text
+    )
     text = text.replace("(`env_config.json`)", "(`metadata.json`, `training.init_from`)")
     text = re.sub(r"(\b[a-z]+:)checkpoint=([a-z0-9_]+)", spec, text)
 
