@@ -1051,7 +1051,7 @@ def train(
             carry = lk.carry
         if k > 0:
             prev = out / links[k - 1].name if links[k - 1].name else out
-            source = prev if carry == "checkpoint" else prev / FINAL
+            source = prev if carry == "checkpoint" else init_source(prev / FINAL, lk.config)
         done = run_out / FINAL / "metadata.json"
         if resume and lk.name and done.is_file():
             final = run_out / FINAL
