@@ -50,6 +50,16 @@ def test_quick_config_trains_and_its_model_drives(algo: str, tmp_path: Path) -> 
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
     assert any("eval" in e for e in events) and any("promotion" in e for e in events)
     assert (out / "best" / "metadata.json").is_file()
+    # TensorBoard: every reward term, success per family, the curriculum stage, evaluations
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ea = EventAccumulator(str(out / "tb"))
+    ea.Reload()
+    tags = set(ea.Tags()["scalars"])
+    terms = tr.make_env(cfg).reward_terms
+    want = {f"reward/{k}" for k in terms} | {"curriculum/stage", "episode/success_static4"}
+    want |= {f"eval/{f}_success" for f in cfg.run.eval_families}
+    assert want <= tags, want - tags
     scenario = "ped6" if algo == "psd" else "static4"
     ck = f"{algo}:checkpoint={out / 'final'}"
     assert main(["run", "--planner", ck, "--scenario", scenario, "--seed", "3"]) == 0
