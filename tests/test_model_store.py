@@ -154,3 +154,13 @@ def test_planners_refuse_an_env_config_that_builds_another_layout(
     cls = type(planner)
     with pytest.raises(CheckpointMismatchError, match=built):
         cls(checkpoint=str(copy))
+
+
+def test_the_default_pathrl_planner_takes_its_settings_from_its_metadata() -> None:
+    from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner
+
+    p = PathRLPlanner()
+    meta = load_checkpoint("", "pathrl").metadata
+    assert p.checkpoint == DEFAULT_CHECKPOINT == STORE_ROOT / "pathrl" / "default" / "model.zip"
+    assert (p.speed, p.safety) == (meta.env["speed"], meta.env["safety_distance"]) == (0.6, 0.1)
+    assert p.preferred_follower == meta.follower or meta.env["follower"]

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import gymnasium as gym
 import numpy as np
 import pytest
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage, paper_curriculum
@@ -280,38 +279,6 @@ def test_planner_runs_deterministically(untrained_checkpoint: Path) -> None:
     assert 0.4 <= np.hypot(*np.diff(poses[:, :2], axis=0).T).sum() <= 0.42
 
 
-def test_planner_refuses_a_checkpoint_without_metadata(
-    untrained_checkpoint: Path, tmp_path: Path
-) -> None:
-    import shutil
-
-    from navkit.learned.pathrl_planner import CheckpointMismatchError, PathRLPlanner
-
-    bare = tmp_path / "bare.zip"
-    shutil.copyfile(untrained_checkpoint, bare)
-    with pytest.raises(CheckpointMismatchError, match=r"no metadata file bare\.json"):
-        PathRLPlanner(checkpoint=str(bare))
-
-
-def test_planner_mismatched_checkpoint(tmp_path: Path) -> None:
-    from navkit.learned.pathrl_planner import CheckpointMismatchError, PathRLPlanner
-    from stable_baselines3 import SAC
-
-    class Small(gym.Env):  # type: ignore[type-arg]
-        observation_space = gym.spaces.Box(-1, 1, (5,), np.float32)
-        action_space = gym.spaces.Box(-1, 1, (2,), np.float32)
-
-    from navkit.learned.pathrl_planner import write_metadata
-
-    p = tmp_path / "bad.zip"
-    SAC("MlpPolicy", Small(), buffer_size=10, device="cpu").save(p)
-    write_metadata(p, PathRLEnvConfig())
-    with pytest.raises(CheckpointMismatchError, match=r"observation \[5\].*action \[2\]"):
-        PathRLPlanner(checkpoint=str(p))
-    with pytest.raises(ConfigError, match="does not exist"):
-        PathRLPlanner(checkpoint=str(tmp_path / "missing.zip"))
-
-
 def test_planner_copies_do_not_carry_the_replay_buffer(tmp_path: Path) -> None:
     """run_episode deep-copies the planner once per robot; the replay buffer SB3 allocates on
     load must not travel with it (8 copies of a 60k buffer ran the machine out of memory)."""
@@ -457,52 +424,6 @@ def test_mirror_on_uint8_costmaps_in_place_equals_mirror_after_float_conversion(
         assert torch.equal(g["costmap"].float(), r["costmap"]) and torch.equal(g["goal"], r["goal"])
     assert torch.equal(got[2], ref[2])
     assert not torch.equal(got[0]["costmap"][:2], got[0]["costmap"][:2].flip(-1))  # not trivial
-
-
-def test_shipped_checkpoint_loads_with_its_metadata() -> None:
-    from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner, metadata_path
-
-    if not DEFAULT_CHECKPOINT.exists():
-        pytest.skip("no shipped checkpoint")
-    assert metadata_path(DEFAULT_CHECKPOINT).exists()
-    assert (DEFAULT_CHECKPOINT.parent / "pathrl_default.md").exists()
-    p = PathRLPlanner()
-    assert p.checkpoint == DEFAULT_CHECKPOINT and p.speed == 0.6 and p.safety == 0.1
-
-
-def test_planner_checkpoint_hash_tracks_the_files(tmp_path: Path) -> None:
-    import shutil
-
-    from navkit.digest import files_digest
-    from navkit.evaluation.provenance import collect_provenance
-    from navkit.learned.pathrl_planner import DEFAULT_CHECKPOINT, PathRLPlanner, metadata_path
-
-    cp = tmp_path / "m.zip"
-    shutil.copyfile(DEFAULT_CHECKPOINT, cp)
-    shutil.copyfile(metadata_path(DEFAULT_CHECKPOINT), metadata_path(cp))
-    p = PathRLPlanner(checkpoint=str(cp))
-    h = p.checkpoint_hash
-    assert len(h) == 16 and h == files_digest([cp, metadata_path(cp)])
-    assert collect_provenance(p, None).checkpoint_hash == h
-    with metadata_path(cp).open("a") as fh:
-        fh.write("\n")  # any change to the files changes the hash
-    assert files_digest([cp, metadata_path(cp)]) != h
-
-
-def test_checkpoint_option_resolves_shipped_names() -> None:
-    from navkit.learned.pathrl_planner import (
-        CHECKPOINT_DIR,
-        DEFAULT_CHECKPOINT,
-        PathRLPlanner,
-        resolve_checkpoint,
-    )
-
-    assert resolve_checkpoint("") == DEFAULT_CHECKPOINT
-    assert resolve_checkpoint("stage1") == CHECKPOINT_DIR / "pathrl_stage1.zip"
-    assert resolve_checkpoint("runs/x/model.zip") == Path("runs/x/model.zip")
-    assert PathRLPlanner(checkpoint="stage1").checkpoint == CHECKPOINT_DIR / "pathrl_stage1.zip"
-    with pytest.raises(ConfigError, match="'nonexistent' does not exist"):
-        PathRLPlanner(checkpoint="nonexistent")
 
 
 def test_planner_uses_the_checkpoint_action_map(untrained_checkpoint: Path, tmp_path: Path) -> None:

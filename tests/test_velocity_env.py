@@ -3,9 +3,7 @@ hand-computed values, frame history, pedestrian map, held-out seeds, planner con
 
 from __future__ import annotations
 
-import json
 import math
-import pathlib
 
 import numpy as np
 import pytest
@@ -17,7 +15,7 @@ from navkit.learned.velocity_env import (
     action_to_command,
 )
 
-from navkit.config import ConfigError, NavkitError
+from navkit.config import ConfigError
 from navkit.scenarios import RobotSpec, Scenario
 from navkit.sensing import SensorConfig
 
@@ -255,81 +253,3 @@ def test_planner_reproduces_env_rollout(tmp_path: object) -> None:
         if te or tr:
             break
     assert np.allclose(np.array(cmds), ep.commands, atol=1e-9)
-
-
-def test_planner_rejects_mismatched_checkpoint(tmp_path: object) -> None:
-    from navkit.learned.velocity_planners import (
-        CheckpointMismatchError,
-        MissingCheckpointError,
-        PPOPlanner,
-        PSDPlanner,
-    )
-
-    folder = _random_checkpoint(tmp_path, "ppo", VelocityEnvConfig())
-    with pytest.raises(CheckpointMismatchError, match="trained as 'ppo', not 'psd'"):
-        PSDPlanner(checkpoint=folder)
-    # Tamper: claim the PSD layout for a 3-channel model.
-    rec_path = f"{folder}/env_config.json"
-    with open(rec_path) as f:
-        rec = json.load(f)
-    psd_cfg = VelocityEnvConfig(pedestrian_map=True)
-    rec["env"] = psd_cfg.to_mapping()
-    rec["layout"] = psd_cfg.layout()
-    with open(rec_path, "w") as f:
-        json.dump(rec, f)
-    with pytest.raises(
-        CheckpointMismatchError,
-        match=r"observation layout .*\(3, 84, 84\).*"
-        r"\(6, 84, 84\)",
-    ):
-        PPOPlanner(checkpoint=folder)
-    rec["layout"]["goal"] = [5]
-    with open(rec_path, "w") as f:
-        json.dump(rec, f)
-    with pytest.raises(CheckpointMismatchError, match="layout"):
-        PPOPlanner(checkpoint=folder)
-    with pytest.raises(MissingCheckpointError, match="navkit train ppo"):
-        PPOPlanner(checkpoint=f"{tmp_path}/nothing")
-    assert issubclass(CheckpointMismatchError, NavkitError)
-
-
-def test_model_card_reports_the_runs_own_records(tmp_path: pathlib.Path) -> None:
-    from navkit.learned.velocity_card import main as card_main
-
-    folder = _random_checkpoint(tmp_path, "psd", VelocityEnvConfig(pedestrian_map=True))
-    rec_p = tmp_path / "psd" / "env_config.json"
-    rec = json.loads(rec_p.read_text())
-    rec.update(seed=7, env_steps=123_456, gradient_steps=789, wall_s=600.0)
-    rec_p.write_text(json.dumps(rec))
-    promo = {"from": "static4", "to": "static16", "env_steps": 50_000, "success_rate": 0.85}
-    events = [{"env_steps": 50_000, "wall_s": 300.0, "promotion": promo}]
-    (tmp_path / "psd" / "events.jsonl").write_text("\n".join(json.dumps(e) for e in events))
-    row = dict.fromkeys(("CUR", "LEN", "TIME", "DTHETA", "CUR_all", "DTHETA_all"), 0.5)
-    ev = {"dyn4x4": {"episodes": 200, "SUCC": 0.615, "COLL": 0.3, "TIMEOUT": 0.085, **row}}
-    ev["dyn4x4"]["latency_ms"] = 2.0
-    (tmp_path / "eval.json").write_text(json.dumps(ev))
-    assert card_main(["psd", folder, "--eval", str(tmp_path / "eval.json")]) == 0
-    card = (tmp_path / "psd" / "MODEL_CARD.md").read_text()
-    assert "Seed 7" in card and "123,456" in card and "789" in card
-    assert "206 env steps/s" in card  # 123,456 / 600 s
-    assert "static4 -> static16 at 50,000 env steps" in card
-    assert "| dyn4x4 | 200 | 0.615 |" in card
-    assert "dyn4x4: paper 0.911, ours 0.615" in card
-    with pytest.raises(SystemExit):  # a ppo card for a psd model is refused
-        card_main(["ppo", folder, "--eval", str(tmp_path / "eval.json")])
-    # --install --name puts a named checkpoint beside the shipped one (checkpoint=NAME)
-    import navkit.learned.velocity_card as vc
-
-    root = tmp_path / "shipped"
-    old_root = vc.CHECKPOINT_ROOT
-    vc.CHECKPOINT_ROOT = root
-    try:
-        args = ["psd", folder, "--eval", str(tmp_path / "eval.json"), "--install"]
-        assert card_main([*args, "--name", "speed02"]) == 0
-        assert (root / "psd_speed02" / "model.zip").exists()
-        assert (root / "psd_speed02" / "MODEL_CARD.md").read_text() == card
-        assert not (root / "psd").exists()
-        with pytest.raises(SystemExit):
-            card_main([*args, "--name", "../elsewhere"])
-    finally:
-        vc.CHECKPOINT_ROOT = old_root
