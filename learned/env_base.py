@@ -34,13 +34,14 @@ What the base does:
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 
-from navkit.config import ConfigError, require
+from navkit.config import ConfigError, from_mapping, require
 from navkit.paths import TrackedPath
 from navkit.planning import Follower, PathPlan
 from navkit.robot import RobotState
@@ -134,9 +135,19 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
     reward_terms: ClassVar[tuple[str, ...]] = ()
     """Names of the reward terms in ``info``, in the order they are summed."""
+    config_class: ClassVar[type[SceneConfig]] = SceneConfig
+    """The config dataclass (a mapping given as ``config`` is read into it)."""
 
-    def __init__(self, config: SceneConfig, sensor: SensorConfig | None = None) -> None:
+    def __init__(
+        self,
+        config: SceneConfig | Mapping[str, Any] | None = None,
+        sensor: SensorConfig | None = None,
+    ) -> None:
         super().__init__()
+        if config is None:
+            config = self.config_class()
+        elif not isinstance(config, self.config_class):
+            config = from_mapping(self.config_class, config, "env")
         self.config = config
         self.sensor = sensor or SensorConfig()
         self._families: tuple[str, ...] = config.families

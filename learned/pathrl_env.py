@@ -50,7 +50,7 @@ import numpy as np
 from navkit.learned import bezier
 from navkit.learned.env_base import N_FRAMES, FrameStack, LearningEnv, SceneConfig
 
-from navkit.config import NavkitError, from_mapping, require
+from navkit.config import NavkitError, require
 from navkit.paths import TrackedPath
 from navkit.planning import PATH_EXTENSIONS, PathPlan
 from navkit.registry import make_follower
@@ -215,18 +215,16 @@ class PathRLEnv(LearningEnv):
     """Gymnasium environment of PathRL (see the module docstring)."""
 
     reward_terms: ClassVar[tuple[str, ...]] = REWARD_TERMS
+    config_class: ClassVar[type[SceneConfig]] = PathRLEnvConfig
+    config: PathRLEnvConfig
 
     def __init__(
         self,
         config: PathRLEnvConfig | dict[str, Any] | None = None,
         sensor: SensorConfig | None = None,
     ) -> None:
-        if config is None:
-            config = PathRLEnvConfig()
-        elif isinstance(config, dict):
-            config = from_mapping(PathRLEnvConfig, config, "env")
         super().__init__(config, sensor)
-        self.config: PathRLEnvConfig = config
+        config = self.config
         self.observation_space = observation_space(self.sensor, config)
         self.action_space = action_space()
         self._frames = FrameStack(self.sensor.costmap_size, config.goal_dim)

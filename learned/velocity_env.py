@@ -244,11 +244,11 @@ class FrameHistory:
     def reset(self, obs: Observation) -> dict[str, np.ndarray]:
         """Start a new episode from a planner :class:`Observation` (the first frame fills
         the whole history)."""
-        return self.reset_frame(*self._unpack(obs))
+        return self.add_frame(*self._unpack(obs), new_episode=True)
 
     def push(self, obs: Observation) -> dict[str, np.ndarray]:
         """Append the newest frame (dropping the oldest) and return the observation."""
-        return self.push_frame(*self._unpack(obs))
+        return self.add_frame(*self._unpack(obs))
 
     @staticmethod
     def _unpack(obs: Observation) -> tuple[Any, ...]:
@@ -257,7 +257,7 @@ class FrameHistory:
         a = obs.agents
         return (obs.costmap, obs.relative_goal, obs.state, a.positions, a.velocities, a.radii)
 
-    def reset_frame(
+    def add_frame(
         self,
         costmap: np.ndarray,
         rel_goal: Any,
@@ -265,23 +265,17 @@ class FrameHistory:
         positions: Any = None,
         velocities: Any = None,
         radii: Any = None,
+        *,
+        new_episode: bool = False,
     ) -> dict[str, np.ndarray]:
-        """:meth:`reset` from the raw frame: costmap ``(n, n)`` uint8, relative goal
-        ``(x, y, alpha)`` [m, m, rad], robot state and the agents (world frame)."""
-        self._frames.reset(costmap, np.asarray(rel_goal, dtype=np.float32) / self._goal_div)
-        return self._build(state, positions, velocities, radii)
-
-    def push_frame(
-        self,
-        costmap: np.ndarray,
-        rel_goal: Any,
-        state: RobotState,
-        positions: Any = None,
-        velocities: Any = None,
-        radii: Any = None,
-    ) -> dict[str, np.ndarray]:
-        """:meth:`push` from the raw frame (see :meth:`reset_frame`)."""
-        self._frames.push(costmap, np.asarray(rel_goal, dtype=np.float32) / self._goal_div)
+        """:meth:`push` (or with ``new_episode`` :meth:`reset`) from the raw frame: costmap
+        ``(n, n)`` uint8, relative goal ``(x, y, alpha)`` [m, m, rad], robot state and the
+        agents (world frame)."""
+        goal = np.asarray(rel_goal, dtype=np.float32) / self._goal_div
+        if new_episode:
+            self._frames.reset(costmap, goal)
+        else:
+            self._frames.push(costmap, goal)
         return self._build(state, positions, velocities, radii)
 
     def _build(
@@ -321,18 +315,16 @@ class VelocityEnv(LearningEnv):
     """One robot driven by velocity commands in navkit scenarios (see module docstring)."""
 
     reward_terms: ClassVar[tuple[str, ...]] = REWARD_TERMS
+    config_class: ClassVar[type[SceneConfig]] = VelocityEnvConfig
+    config: VelocityEnvConfig
 
     def __init__(
         self,
         config: VelocityEnvConfig | dict[str, Any] | None = None,
         sensor: SensorConfig | None = None,
     ) -> None:
-        if config is None:
-            config = VelocityEnvConfig()
-        elif not isinstance(config, VelocityEnvConfig):
-            config = VelocityEnvConfig.from_mapping(config)
         super().__init__(config, sensor)
-        self.config: VelocityEnvConfig = config
+        config = self.config
         self.observation_space = observation_space(config, self.sensor)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
         self._history: FrameHistory | None = None
@@ -372,7 +364,7 @@ class VelocityEnv(LearningEnv):
         self._dist = self._goal_distance()
         window = max(1, round(self.config.reward.stall_window / sc.robot.dt))
         self._dist_window = deque([self._dist], maxlen=window + 1)
-        self._obs = self._history.reset_frame(*self._frame())
+        self._obs = self._history.add_frame(*self._frame(), new_episode=True)
         return self._obs
 
     def _observe(self) -> dict[str, np.ndarray]:
@@ -408,7 +400,7 @@ class VelocityEnv(LearningEnv):
         if stalled and outcome in (None, "timeout"):
             terms["r_stall"] = -rw.stall
             outcome = "stall"
-        self._obs = hist.push_frame(*self._frame())
+        self._obs = hist.add_frame(*self._frame())
         extra = {
             "v": st.v,
             "delta": st.delta,
