@@ -382,6 +382,32 @@ def ship(
     return dst
 
 
+def record_evaluation(
+    name: str,
+    title: str,
+    results: dict[str, dict[str, Any]],
+    command: str,
+    root: Path | None = None,
+) -> Path:
+    """Put held-out ``results`` of shipped model ``name`` into its card record as the block
+    ``title`` (the card's main evaluation when it is new; families already in a block of that
+    title are replaced, ``command`` added to the block's commands) and re-render the card."""
+    folder = (root or STORE_ROOT) / name
+    path = folder / CARD_RECORD_FILE
+    card = read_json_object(path, name, "card record")
+    blocks: list[dict[str, Any]] = card.setdefault("evaluations", [])
+    block = next((b for b in blocks if b.get("title") == title), None)
+    if block is None:
+        block = {"title": title, "command": command, "results": {}}
+        blocks.insert(0, block)
+    elif command not in (block.get("command") or "").splitlines():
+        block["command"] = "\n".join(filter(None, [block.get("command"), command]))
+    block["results"] = {**block.get("results", {}), **results}
+    block.pop("description", None)  # the harness's (EVAL_DESCRIPTION)
+    path.write_text(json.dumps(card, indent=1) + "\n")
+    return render_folder(folder)
+
+
 # -- command line ----------------------------------------------------------------------------
 
 
@@ -407,6 +433,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument("--workers", type=int, default=0, help="harness workers (0: this process)")
     e.add_argument("--store", default=None, help="keep the episodes in this store (resumable)")
     e.add_argument("--out", default=None, help="write the results as JSON here")
+    e.add_argument(
+        "--record",
+        metavar="TITLE",
+        default=None,
+        help="put the results into the shipped model's card as the evaluation block TITLE",
+    )
     s = sub.add_parser("ship", help="install a trained model folder with its card")
     s.add_argument("source", type=Path, help="the model folder (model.zip + metadata.json)")
     s.add_argument("--name", required=True, help="<algorithm>/<name>, e.g. pathrl/my-model")
@@ -430,6 +462,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             spec = planner_spec(a.model) if a.model in _known() else a.model
             if spec.partition(":")[0] not in ALGORITHMS:
                 p.error(f"evaluate: {a.model!r} is neither a shipped model nor a learned planner")
+            if a.record and a.model not in _known():
+                p.error(f"evaluate --record: {a.model!r} is not a shipped model")
             t0 = time.perf_counter()
             res = heldout.evaluate(
                 spec,
@@ -444,6 +478,14 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"{spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)
             if a.out:
                 Path(a.out).write_text(json.dumps(res, indent=1) + "\n")
+            if a.record:
+                command = (
+                    f"python -m navkit.learned.model_card evaluate {a.model} --families "
+                    f"{' '.join(a.families)} --episodes {a.episodes}"
+                    + (f" --first-seed {a.first_seed}" if a.first_seed else "")
+                )
+                card = record_evaluation(a.model, a.record, res, command)
+                print(f"recorded in {model_name(card.parent)}/{card.name}")
             return 0
         for need in (a.results, *([a.notes] if a.notes else [])):
             if not need.is_file():

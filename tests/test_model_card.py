@@ -106,3 +106,19 @@ def test_every_shipped_card_is_rendered_from_its_records_and_names_its_command(
 def test_planner_spec_of_a_name() -> None:
     assert model_card.planner_spec("pathrl/default") == "pathrl"
     assert model_card.planner_spec("ppo/max-speed-0.2") == "ppo:checkpoint=max-speed-0.2"
+
+
+def test_a_new_evaluation_becomes_the_cards_main_table(tmp_path: Path) -> None:
+    root = tmp_path / "store"
+    source = _trained(tmp_path)
+    dst = model_card.ship(source, "psd/my-model", RESULTS, "navkit train psd", root=root)
+    fresh = {"static16": {"n": 20, "succ": 0.5, "succ_low": 0.3, "succ_high": 0.7}}
+    model_card.record_evaluation("psd/my-model", "Deployment", fresh, "cmd 1", root=root)
+    record = json.loads((dst / CARD_RECORD_FILE).read_text())
+    assert [b["title"] for b in record["evaluations"]] == ["Deployment", "Test seeds"]
+    assert "paper 0.911, ours n/a" in (dst / CARD_FILE).read_text()  # dyn4x4 not in the main
+    more = {"dyn4x4": {"n": 10, "succ": 1.0, "succ_low": 0.7, "succ_high": 1.0}}
+    model_card.record_evaluation("psd/my-model", "Deployment", more, "cmd 2", root=root)
+    block = json.loads((dst / CARD_RECORD_FILE).read_text())["evaluations"][0]
+    assert block["command"] == "cmd 1\ncmd 2" and sorted(block["results"]) == ["dyn4x4", "static16"]
+    assert "dyn4x4: paper 0.911, ours 1.000" in (dst / CARD_FILE).read_text()
