@@ -276,8 +276,8 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
     unknown = sorted(set(data) - set(known) - {"algo"})
     if unknown:
         raise ConfigError(
-            f"{where}: unknown section(s) {unknown} for {algo}; known sections: "
-            f"{sorted([*known, 'base', 'chain', 'carry'])}"
+            f"{where}: unknown key(s) {unknown} (sections of a {algo} config: "
+            f"{sorted([*known, 'base', 'chain', 'carry'])})"
         )
     if data.get("algo", algo) != algo:
         raise ConfigError(f"{where}: algo is {data['algo']!r}, but {algo!r} is trained")
@@ -315,14 +315,12 @@ def config_path(spec: str | Path, algo: str) -> Path:
     """The YAML file of ``spec``: a path, or a bundled name (``quick``, ``default``,
     ``ppo/default``)."""
     p = Path(spec)
-    if p.is_file():
-        return p
+    if p.exists():
+        return p  # a directory is refused by the YAML reader, naming it
     name = str(spec)
     bundled = CONFIG_DIR / (f"{name}.yaml" if "/" in name else f"{algo}/{name}.yaml")
     if bundled.is_file():
         return bundled
-    if p.exists():
-        raise ConfigError(f"config {str(spec)!r}: is a directory, not a YAML file")
     names = sorted(q.stem for q in (CONFIG_DIR / algo).glob("*.yaml"))
     raise ConfigError(
         f"config {str(spec)!r}: no such file and no bundled {algo} config of that name; "

@@ -81,9 +81,13 @@ def test_base_overrides_key_by_key(tmp_path: Path) -> None:
 
 
 BAD: list[tuple[str, str, str]] = [
-    ("sac", "run: {total_env_steps: 10}\nrunn: {}\n", r"unknown section\(s\) \['runn'\]"),
+    (
+        "sac",
+        "run: {total_env_steps: 10}\nrunn: {}\n",
+        r"unknown key\(s\) \['runn'\] \(sections of a sac config",
+    ),
     ("sac", "run: {total_env_stepz: 10}\n", r"run: unknown key\(s\) \['total_env_stepz'\]"),
-    ("sac", "ppo: {n_steps: 8}\n", r"unknown section\(s\) \['ppo'\] for sac"),
+    ("sac", "ppo: {n_steps: 8}\n", r"unknown key\(s\) \['ppo'\] \(sections of a sac config"),
     ("ppo", "env: {pedestrian_map: true}\n", "pedestrian map is PSD's input"),
     ("pathrl", "sac: {mirror_augment: 1.5}\n", "sac.mirror_augment"),
     ("sac", "sac: {mirror_augment: true}\n", "only PathRL's layout is mirrored"),
