@@ -99,10 +99,10 @@ def test_second_difference_map_turns_the_robot_further() -> None:
     for amap, a in (("box", [0.0, -1.0, 1.0]), ("second_difference", [0.0, 1.0, 1.0])):
         env = PathRLEnv({"families": ["empty"], "action_map": amap})
         env.reset(options={"scenario": _scene(goal_x=8.0)})
-        th0 = env.sim.robots[0].state.theta  # type: ignore[union-attr]
+        th0 = env.sim.robots[0].state.theta
         _, _, term, _, info = env.step(np.array(a, np.float32))
         assert not term and info["control_steps"] > 0
-        turns[amap] = env.sim.robots[0].state.theta - th0  # type: ignore[union-attr]
+        turns[amap] = env.sim.robots[0].state.theta - th0
         assert env.last_plan is not None
         end = env.last_plan.poses[-1, 2] - th0
         assert abs(turns[amap] - end) < 0.3  # pure pursuit's lag behind the end tangent
@@ -398,7 +398,7 @@ def test_steering_relative_map_hands_over_without_a_steering_jump() -> None:
     with pytest.raises(ConfigError, match="observe_steering"):
         PathRLEnv({"action_map": "steering_relative"})
     env = PathRLEnv(REL)
-    assert env.observation_space["goal"].shape == (12,)  # type: ignore[index]
+    assert env.observation_space["goal"].shape == (12,)
 
 
 def test_mirror_on_uint8_costmaps_in_place_equals_mirror_after_float_conversion() -> None:

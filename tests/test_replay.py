@@ -121,7 +121,8 @@ def test_sac_n_steps_config_trains_on_n_step_targets() -> None:
     assert sample.discounts is not None
     # each discount is gamma^k for a window of k = 1..4 steps
     k = np.log(sample.discounts.numpy()) / np.log(cfg.sac.gamma)
-    assert np.allclose(k, np.round(k), atol=1e-4) and (1 - 1e-4 <= k.min()) and (k.max() <= 4 + 1e-4)
+    assert np.allclose(k, np.round(k), atol=1e-4)
+    assert 1 - 1e-4 <= k.min() and k.max() <= 4 + 1e-4
     env.close()
     with pytest.raises(Exception, match="n_steps"):
         tr.build_config("sac", {"sac": {"n_steps": 0}}, "config")
