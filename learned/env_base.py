@@ -127,7 +127,8 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     """Scene sampling, reset, world stepping and step results of a learning environment.
 
     Subclasses set ``reward_terms`` (the names of their ``info`` reward terms, in summation
-    order) and implement :meth:`_start` (after the simulation of a new episode is built;
+    order) and ``config_class``, and implement :meth:`_setup` (spaces and own state, at the
+    end of ``__init__``), :meth:`_start` (after the simulation of a new episode is built;
     returns the first observation), :meth:`_act` (one decision: returns the reward terms,
     robot 0's outcome or None, and extra ``info``) and :meth:`_observe` (the observation
     after a decision)."""
@@ -158,6 +159,7 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._limit = 0
         self._peer_follower: Follower | None = None
         self._peer_paths: list[TrackedPath | None] = []
+        self._setup()
 
     # -- curriculum ----------------------------------------------------------------------
     def set_stage(
@@ -248,6 +250,9 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         return obs, reward, terminated, truncated, info
 
     # -- subclass hooks ------------------------------------------------------------------
+    def _setup(self) -> None:
+        """Called at the end of ``__init__``: spaces and the subclass's own state."""
+
     def _start(self) -> dict[str, np.ndarray]:
         raise NotImplementedError
 

@@ -218,12 +218,7 @@ class PathRLEnv(LearningEnv):
     config_class: ClassVar[type[SceneConfig]] = PathRLEnvConfig
     config: PathRLEnvConfig
 
-    def __init__(
-        self,
-        config: PathRLEnvConfig | dict[str, Any] | None = None,
-        sensor: SensorConfig | None = None,
-    ) -> None:
-        super().__init__(config, sensor)
+    def _setup(self) -> None:
         config = self.config
         self.observation_space = observation_space(self.sensor, config)
         self.action_space = action_space()

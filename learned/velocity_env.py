@@ -318,12 +318,7 @@ class VelocityEnv(LearningEnv):
     config_class: ClassVar[type[SceneConfig]] = VelocityEnvConfig
     config: VelocityEnvConfig
 
-    def __init__(
-        self,
-        config: VelocityEnvConfig | dict[str, Any] | None = None,
-        sensor: SensorConfig | None = None,
-    ) -> None:
-        super().__init__(config, sensor)
+    def _setup(self) -> None:
         config = self.config
         self.observation_space = observation_space(config, self.sensor)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
