@@ -704,8 +704,12 @@ class Trainer:
     def event(self, ev: dict[str, Any], steps: int) -> None:
         rec = {"env_steps": steps, "wall_time_s": round(self.wall_time(), 1), **ev}
         rec["stage"] = self.tracker.stage.name
+        line = json.dumps(rec)
         with (self.out / "events.jsonl").open("a") as f:
-            f.write(json.dumps(rec) + "\n")
+            f.write(line + "\n")
+        from tqdm import tqdm
+
+        tqdm.write(line)  # beside the progress bar, or alone with --no-progress
 
     def save(self, folder: Path, model: Any, training: dict[str, Any] | None = None) -> Path:
         from navkit.learned import model_store
