@@ -137,3 +137,23 @@ def test_pathrl_planner_prefers_the_follower_its_sidecar_names(tmp_path: Path) -
     metadata_path(cp).write_text(json.dumps(meta))
     p = make_planner(f"pathrl:checkpoint={cp}")
     assert p.preferred_follower == "pure_pursuit:lookahead_min=0.3"
+
+
+def test_follower_for_makes_a_fresh_follower_or_none() -> None:
+    from navkit.followers.curvature import CurvatureFollower
+    from navkit.planning import CommandPlan, Planner, PlanResult, PlanStatus
+
+    class Commands(Planner):
+        kind = "command"
+
+        def _reset(self, ctx: object) -> None:
+            pass
+
+        def _plan(self, obs: object) -> PlanResult:
+            return PlanResult(PlanStatus.OK, CommandPlan(0.0, 0.0))
+
+    assert follower_for(Commands(), "curvature") is None  # commands need no follower
+    p = make_planner("straight")
+    a, b = follower_for(p, "curvature:bandwidth=3"), follower_for(p, "curvature:bandwidth=3")
+    assert isinstance(a, CurvatureFollower) and a is not b  # one per episode
+    assert a.config.bandwidth == 3 and a.spec == "curvature:bandwidth=3"  # type: ignore[attr-defined]
