@@ -315,12 +315,14 @@ def config_path(spec: str | Path, algo: str) -> Path:
     """The YAML file of ``spec``: a path, or a bundled name (``quick``, ``default``,
     ``ppo/default``)."""
     p = Path(spec)
-    if p.exists():
-        return p  # a directory is refused by the YAML reader, naming it
+    if p.is_file():
+        return p
     name = str(spec)
     bundled = CONFIG_DIR / (f"{name}.yaml" if "/" in name else f"{algo}/{name}.yaml")
     if bundled.is_file():
         return bundled
+    if p.exists():
+        return p  # a directory: refused by the YAML reader, naming it
     names = sorted(q.stem for q in (CONFIG_DIR / algo).glob("*.yaml"))
     raise ConfigError(
         f"config {str(spec)!r}: no such file and no bundled {algo} config of that name; "
@@ -374,6 +376,8 @@ def load_plan(spec: str | Path | None, algo: str) -> list[Link]:
             extra = sorted(set(item) - {"config"})
             if extra:
                 raise ConfigError(f"{at}: a {{config: NAME}} run takes no other key, got {extra}")
+            if links:
+                raise ConfigError(f"{at}: a {{config: NAME}} run starts a chain (it comes first)")
             ref = str(item["config"])
             ref_algo = ref.split("/")[0] if "/" in ref else algo
             sub = load_plan(ref, ref_algo)
@@ -399,6 +403,12 @@ def load_plan(spec: str | Path | None, algo: str) -> list[Link]:
     for prev, lk in itertools.pairwise(links):
         if prev.config.algo not in INIT_SOURCES[lk.config.algo]:
             raise ConfigError(f"{where}: cannot start {lk.config.algo} from {prev.config.algo}")
+        same = prev.config.algo == lk.config.algo and prev.config.network == lk.config.network
+        if lk.carry == "checkpoint" and not same:
+            raise ConfigError(
+                f"{where}: carry checkpoint: run {lk.name or 'final'!r} must keep the algorithm "
+                "and network of the run before it (carry weights can change them)"
+            )
     return links
 
 

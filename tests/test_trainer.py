@@ -100,6 +100,12 @@ BAD: list[tuple[str, str, str]] = [
     ("sac", "carry: weights\n", "the first run of a chain starts from scratch"),
     ("ppo", "chain: [{config: psd/quick}]\n", "cannot start ppo from psd"),
     ("sac", "run: {n_envs: 0}\n", r"run\.n_envs: must be >= 1"),
+    (
+        "psd",
+        "base: quick\nchain: [{config: ppo/quick}]\ncarry: checkpoint\n",
+        "must keep the algorithm",
+    ),
+    ("sac", "chain: [{name: a}, {config: quick}]\n", r"\{config: NAME\} run starts a chain"),
 ]
 
 
