@@ -11,11 +11,11 @@ split            seeds                    used for
                                           check 200-399) and the episodes of
                                           ``navkit compare`` / ``make reports``
 ``validation``   5 000 - 9 999            in-training evaluation and every choice of a model
-                                          or setting (5 000-5 999, 6 000-6 099, 7 000-7 199
-                                          so far)
-``train``        10 000 - 2**31 - 2       training scenes (PathRL draws
-                                          ``10 000 + U[0, 10**7)``, the velocity baselines
-                                          ``U[10 000, 2**31 - 1)``)
+                                          or setting (the shipped models were chosen on
+                                          5 000-5 999, 6 000-6 099 and 7 000-7 199)
+``train``        10 000 - 2**31 - 2       training scenes, drawn uniformly from the range
+                                          (the shipped PathRL models were trained on
+                                          10 000 - 10 009 999)
 ===============  =======================  ==================================================
 
 Every family has the same plan, and that is deliberate: families share scenes. A map family's
@@ -64,8 +64,8 @@ PLAN = SeedPlan(
     train=range(10_000, 2**31 - 1),
 )
 """The plan of every family (module docstring: why one plan). The training range's end is the
-velocity baselines' draw ``integers(10_000, 2**31 - 1)``, so ``rng.integers(r.start, r.stop)``
-over it reproduces their scenes; PathRL's ``10_000 + U[0, 10**7)`` lies inside it."""
+bound of the shipped velocity models' draw ``integers(10_000, 2**31 - 1)``, so
+``rng.integers(r.start, r.stop)`` over it gives their scenes."""
 
 
 def plan_for(family: str | None = None) -> SeedPlan:

@@ -75,8 +75,8 @@ def test_split_seeds_stay_in_their_split(
 
 def test_seeds_the_project_has_used_stay_in_their_purpose() -> None:
     # Model cards' test seeds and the fresh check; the validation seeds of the decision log;
-    # the training draws of the PathRL (10 000 + U[0, 1e7)) and velocity (U[10 000, 2^31-1))
-    # environments, at both ends.
+    # the training draws of the shipped PathRL (10 000 + U[0, 1e7)) and velocity
+    # (U[10 000, 2^31-1)) models, at both ends.
     used = {
         "test": [0, 199, 200, 399],
         "validation": [5_000, 5_999, 6_000, 6_099, 7_000, 7_199],
