@@ -819,11 +819,12 @@ class Trainer:
                 if source is not None:
                     self.state.init_from = load_weights(model, source)
                 self.state.start_env_steps = 0
-                self.state.target_env_steps = cfg.run.total_env_steps
             if cfg.sac is not None and cfg.sac.mirror_augment:
                 model.mirror_augment = True
             use_update_threads(model, cfg)
             model.set_logger(configure(str(out / "tb"), ["tensorboard"]))
+            # the budget is the config's (a resume with a larger --steps trains on)
+            self.state.target_env_steps = self.state.start_env_steps + cfg.run.total_env_steps
             remaining = self.state.target_env_steps - int(model.num_timesteps)
             if remaining > 0:
                 model.learn(
