@@ -483,27 +483,37 @@ def _run_pool(
     queue = deque(todo)
     pool = _new_pool(n_workers, method, runner)
     inflight: dict[Future[EpisodeResult], tuple[RunKey, PlannerRun]] = {}
+
+    def fill() -> bool:
+        """Submit queued episodes until ``n_workers`` are in flight; True if the pool broke
+        (a worker died since the last completion)."""
+        while queue and len(inflight) < n_workers:
+            key, run = queue[0]
+            try:
+                fut = pool.submit(execute, runner, key)
+            except BrokenProcessPool:
+                return True
+            queue.popleft()
+            inflight[fut] = (key, run)
+        return False
+
     try:
         while queue or inflight:
             broken: list[tuple[RunKey, PlannerRun]] = []
-            broken_on_submit = False
-            while queue and len(inflight) < n_workers:
-                key, run = queue[0]
-                try:
-                    fut = pool.submit(execute, runner, key)
-                except BrokenProcessPool:  # a worker died since the last completion
-                    broken_on_submit = True
-                    break
-                queue.popleft()
-                inflight[fut] = (key, run)
+            broken_on_submit = fill()
             done, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            finished: list[tuple[EpisodeResult, PlannerRun]] = []
             for fut in done:
                 key, run = inflight.pop(fut)
                 try:
-                    res = fut.result()
+                    finished.append((fut.result(), run))
                 except BrokenProcessPool:
                     broken.append((key, run))
-                    continue
+            if not broken:
+                # Refill first: a freed worker starts its next episode while this process
+                # writes the finished ones to the store (a commit takes 1-7 ms).
+                broken_on_submit = fill() or broken_on_submit
+            for res, run in finished:
                 record(res, run)
             if broken or broken_on_submit:
                 # Every episode in flight dies with the pool; collect them all.
