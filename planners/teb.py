@@ -178,7 +178,16 @@ class TebConfig:
     w_ddelta: float = 0.1
     w_ddt: float = 10.0
     replan_period: float = 0.2
-    """[s] Replanning period of ``teb_path`` (``teb`` replans every control period)."""
+    """[s] Replanning period of ``teb_path`` (``teb`` replans every control period unless
+    ``hold`` is set)."""
+    hold: float = 0.0
+    """[s] ``teb`` only: after a successful solve, follow that band for up to this long
+    without solving while it stays valid (0: solve every control period). Valid: the robot
+    is within ``hold_tolerance`` of where the band puts it now, and the band ahead keeps
+    its clearance to the current observation's obstacles and agents (constant-velocity
+    prediction from now) and to the walls; otherwise the planner solves at once."""
+    hold_tolerance: float = 0.02
+    """[m], and [rad] for the heading: how far the robot may be off its band under ``hold``."""
     oracle: bool = False
     """See the whole map instead of the sensed part."""
 
@@ -198,6 +207,8 @@ class TebConfig:
         for name in ("w_time", "w_goal", "w_heading", "w_stop", "w_dv", "w_ddelta", "w_ddt"):
             require(getattr(self, name) >= 0, name, "must be >= 0")
         require(self.replan_period > 0, "replan_period", "must be positive")
+        require(self.hold >= 0, "hold", "must be >= 0")
+        require(self.hold_tolerance > 0, "hold_tolerance", "must be positive")
 
 
 @dataclass
@@ -462,6 +473,7 @@ class TebPlanner(Planner):
         self._seed = int(ctx.seed) * 1_000_003 + int(ctx.robot_index)
         self._n_route = 0  # OMPL route plans (none under a host route)
         self._host_poses: FloatArray | None = None  # the host route array last seen
+        self._held_n = 0  # control periods the last solved band was held (``hold``)
 
     # -- obstacles and route -------------------------------------------------------------
     def _obstacles(self, obs: Observation) -> Obstacles:
@@ -659,10 +671,16 @@ class TebPlanner(Planner):
             cands.append(self._guess_through(state, [w, goal]))
         return cands
 
-    def _shifted(self, band: Band, state: FloatArray) -> Band:
-        """The band shifted one interval forward in time, re-simulated from the measured
-        state (so the guess is dynamically consistent)."""
-        U = np.vstack((band.U[1:], band.U[-1:]))
+    def _shifted(self, band: Band, state: FloatArray, periods: int = 1) -> Band:
+        """The band shifted forward in time by ``periods`` control periods (one interval for
+        one period: the first interval is the control period), re-simulated from the
+        measured state (so the guess is dynamically consistent)."""
+        k = 1
+        if periods > 1:
+            t = band.X[:, 6]
+            k = int(np.searchsorted(t, periods * self.robot.dt + 1e-6, side="right")) - 1
+            k = min(max(k, 1), len(band.U) - 1)
+        U = np.vstack((band.U[k:], np.repeat(band.U[-1:], k, axis=0)))
         U[0, 2] = self.robot.dt
         X = _simulate(state, U, self.robot)
         lam = band.lam
@@ -823,7 +841,7 @@ class TebPlanner(Planner):
         last_stats: dict[str, Any] = {}
         last_band: Band | None = None
         if not self._need_init and self._band is not None:
-            guess = self._shifted(self._band, state)
+            guess = self._shifted(self._band, state, 1 + self._held_n)
             band, stats, ok = self._solve_from(guess, state, goal, weights, ob, False)
             last_band, last_stats = band, stats
             if ok:
@@ -909,8 +927,47 @@ class TebPlanner(Planner):
             return None
         return shifted
 
+    def _held(self, obs: Observation) -> PlanResult | None:
+        """Under ``hold``: the command of the band last solved, if it is still valid (see
+        :class:`TebConfig`); None when the planner must solve."""
+        cfg = self.config
+        band = self._feasible
+        if cfg.hold <= 0 or band is None or band is not self._band or self._need_init:
+            return None
+        tau = self._age * self.robot.dt
+        if tau >= cfg.hold - 1e-9 or (obs.route is not None and obs.route is not self._host_poses):
+            return None
+        t = band.X[:, 6]
+        k = int(np.searchsorted(t, tau + 1e-6, side="right")) - 1  # t[1] = dt to 1e-6
+        if k >= len(band.U) - 1:
+            return None
+        from navkit.robot import integrate
+
+        v, d = float(band.U[k, 0]), float(band.U[k, 1])
+        x, y, th = integrate(
+            band.X[k, 0], band.X[k, 1], band.X[k, 2], v, d, self.robot.wheelbase, tau - t[k]
+        )
+        st = obs.state
+        tol = cfg.hold_tolerance
+        if math.hypot(st.x - x, st.y - y) > tol or abs(wrap_angle(st.theta - th)) > tol:
+            return None
+        # The band from now: the pose it predicts, then its poses ahead (times from now).
+        now = band.X[k].copy()
+        now[0], now[1], now[2], now[6] = x, y, th, tau
+        X = np.vstack((now[None], band.X[k + 1 :]))
+        X[:, 6] -= tau
+        if self._first_collision(Band(X, band.U[k:]), self._obstacles(obs)) < len(X):
+            return None
+        self._held_n += 1
+        self._age += 1
+        return PlanResult(PlanStatus.OK, CommandPlan(v, d), {"held": True, "band_age": tau})
+
     def _plan(self, obs: Observation) -> PlanResult:
+        held = self._held(obs)
+        if held is not None:
+            return held
         status, band, info = self._optimise(obs)
+        self._held_n = 0
         if band is not None:
             self._age = 1
             info["trajectory"] = band.poses().copy()  # for plots: the band behind the command

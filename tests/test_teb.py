@@ -257,3 +257,63 @@ def test_shared_built_problem_does_not_change_results() -> None:
     b = run_episode(sc, fresh, seed=3, max_steps=40, record_scene=False)[0]
     assert fresh._ocp is not served._ocp
     assert np.array_equal(a.states, b.states)
+
+
+# -- hold: following the solved band between solves ------------------------------------------
+@pytest.fixture(scope="module")
+def teb_hold() -> TebPlanner:
+    return TebPlanner(route="straight", lookahead=5.0, hold=0.3)
+
+
+def test_hold_follows_the_solved_band_then_solves(teb_hold: TebPlanner) -> None:
+    """With ``hold=0.3`` the planner solves, then commands the band's next intervals for two
+    control periods (the robot stays on the band), then solves again."""
+    sc = OBSTACLE_SCENE
+    teb_hold.reset(PlannerContext(sc, sc.robot, 0, 0))
+    sim = Simulation(sc, seed=0)
+    res = teb_hold.plan(sim.observe(0))
+    assert res.status is PlanStatus.OK and "solve_time" in res.info
+    band = teb_hold._band
+    assert band is not None and isinstance(res.plan, CommandPlan)
+    held = []
+    for step in range(1, 4):
+        sim.step([(res.plan.v, res.plan.delta)])
+        res = teb_hold.plan(sim.observe(0))
+        assert res.status is PlanStatus.OK and isinstance(res.plan, CommandPlan)
+        held.append(bool(res.info.get("held")))
+        if res.info.get("held"):
+            # The control of the band's interval that contains this time.
+            t = step * sc.robot.dt
+            k = int(np.searchsorted(band.X[:, 6], t + 1e-6, side="right")) - 1
+            assert (res.plan.v, res.plan.delta) == (band.U[k, 0], band.U[k, 1])
+    assert held == [True, True, False]
+    assert teb_hold._band is not band  # solved anew after 0.3 s
+
+
+def test_hold_solves_when_the_robot_is_off_its_band_or_the_band_is_blocked(
+    teb_hold: TebPlanner,
+) -> None:
+    sc = OBSTACLE_SCENE
+    for change in ("moved", "blocked"):
+        teb_hold.reset(PlannerContext(sc, sc.robot, 0, 0))
+        sim = Simulation(sc, seed=0)
+        res = teb_hold.plan(sim.observe(0))
+        band = teb_hold._band
+        assert band is not None and isinstance(res.plan, CommandPlan)
+        sim.step([(res.plan.v, res.plan.delta)])
+        obs = sim.observe(0)
+        if change == "moved":
+            obs.state.y += 2 * teb_hold.config.hold_tolerance
+        else:  # a pedestrian stands on the band 1 s ahead
+            k = int(np.searchsorted(band.X[:, 6], 1.1))
+            obs.agents = AgentObservation(
+                band.X[k : k + 1, :2].copy(), np.zeros((1, 2)), np.array([0.2]), ("pedestrian",)
+            )
+        res = teb_hold.plan(obs)
+        assert not res.info.get("held"), change
+        assert "solve_time" in res.info
+
+
+def test_hold_option_is_validated() -> None:
+    with pytest.raises(ConfigError, match="hold"):
+        TebPlanner(hold=-0.1)
