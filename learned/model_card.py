@@ -430,6 +430,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument(
         "--first-seed", type=int, default=0, help="offset in the test split (200: seeds 200..)"
     )
+    e.add_argument("--follower", default=None, help="a follower spec (default: the model's own)")
     e.add_argument("--workers", type=int, default=0, help="harness workers (0: this process)")
     e.add_argument("--store", default=None, help="keep the episodes in this store (resumable)")
     e.add_argument("--out", default=None, help="write the results as JSON here")
@@ -470,6 +471,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 a.families,
                 a.episodes,
                 start=a.first_seed,
+                follower=a.follower,
                 workers=a.workers,
                 store=a.store,
                 progress=True,
@@ -483,6 +485,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     f"python -m navkit.learned.model_card evaluate {a.model} --families "
                     f"{' '.join(a.families)} --episodes {a.episodes}"
                     + (f" --first-seed {a.first_seed}" if a.first_seed else "")
+                    + (f" --follower {a.follower}" if a.follower else "")
                 )
                 card = record_evaluation(a.model, a.record, res, command)
                 print(f"recorded in {model_name(card.parent)}/{card.name}")
