@@ -24,9 +24,10 @@ observation or action layout other than the metadata's. SB3's own loader reports
 ``ValueError("... wasn't a zip-file")``, ``IsADirectoryError`` or a ``KeyError`` deep in
 ``zipfile``; the checks run before it.
 
-One hash: :func:`checkpoint_hash` (the weights and their metadata, which key every stored
-evaluation episode: a retrained model at the same path is another configuration) and
-:func:`content_hash` (of JSON data, e.g. the training config) are the same SHA-256 digest.
+One hash: :func:`checkpoint_hash` of a model (its weights and metadata; it keys every stored
+evaluation episode, so a retrained model at the same path is another configuration), built
+on :func:`files_hash`, and :func:`content_hash` of JSON data (the training config's
+``config_hash``) are the same digest: SHA-256, its first 16 hex digits.
 """
 
 from __future__ import annotations
@@ -108,9 +109,10 @@ class ModelMetadata:
     """:func:`content_hash` of the resolved training config."""
     seed: int | None = None
     env_steps: int | None = None
-    """Environment steps of training (PathRL: options, i.e. paths)."""
+    """Environment steps of training from scratch (PathRL: options, i.e. paths); a chain of
+    runs (``training["chain"]``) counted whole."""
     wall_time_s: float | None = None
-    """Wall time of training [s]."""
+    """Wall time of training from scratch [s], a chain of runs counted whole."""
     git_commit: str | None = None
     """The checkout's commit when the weights were written."""
     follower: str = ""
