@@ -35,7 +35,7 @@ def card_metrics() -> tuple[Any, ...]:
     return (*(by_label[c] for c in CARD_COLUMNS if c in by_label), collision)
 
 
-def test_manifest(families: Sequence[str], episodes: int, start: int = 0) -> Any:
+def heldout_manifest(families: Sequence[str], episodes: int, start: int = 0) -> Any:
     """The manifest of ``episodes`` test seeds of each family from offset ``start`` of the
     test split (episode-major)."""
     from navkit.evaluation.manifest import Manifest, ManifestEntry
@@ -81,7 +81,7 @@ def evaluate(
     )
     planner.close()
     run = PlannerRun(spec, follower_id, prov)
-    manifest = test_manifest(families, episodes, start)
+    manifest = heldout_manifest(families, episodes, start)
     with tempfile.TemporaryDirectory(prefix="navkit-heldout-") as tmp:
         path = Path(store) if store is not None else Path(tmp) / "episodes.sqlite"
         with EpisodeStore(path) as st:
