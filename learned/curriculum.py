@@ -10,12 +10,13 @@ rolling success rate over the stage's last ``window`` episodes reaches ``promote
 ends. :class:`CurriculumTracker` applies the rules; it holds no reference to the learner, so
 the baselines' training can reuse it with any algorithm.
 
-YAML form (``curriculum:`` section of a training config)::
+YAML form (``run.curriculum`` of a training config, :mod:`navkit.learned.trainer`)::
 
-    stages:
-      - {name: static4, families: [static4], promote_success: 0.9, window: 100}
-      - {name: static16, families: [static16], weights: [1.0], promote_success: 0.93}
-      - {name: dynamic, families: [dyn4x4, ped6, agents8]}
+    run:
+      curriculum:
+        - {name: static4, families: [static4], promote_success: 0.9, window: 100}
+        - {name: static16, families: [static16], weights: [1.0], promote_success: 0.93}
+        - {name: dynamic, families: [dyn4x4, ped6, agents8]}
 """
 
 from __future__ import annotations
