@@ -439,13 +439,19 @@ def _relabel(table: ResultsTable, labels: dict[str, str]) -> None:
 
 
 def estimate_wall(
-    all_rows: list[tuple[str, list[dict[str, Any]]]], workers: int, sizes: tuple[int, ...]
+    all_rows: list[tuple[str, list[dict[str, Any]]]],
+    workers: int,
+    sizes: tuple[int, ...],
+    fixed: dict[str, int] | None = None,
 ) -> dict[str, float]:
     """Wall time [s] a run of ``--episodes E`` would take for each ``E`` in ``sizes``: the
     mean stored wall time of an episode of every (table store, planner, scenario) cell times
     the episodes that cell gets at size ``E`` (E for the main tables, ``max(20, E // 10)``
-    for the long routes), over ``workers``. Cached episodes are what it measures, so the
-    estimate inherits the load of the machine that ran them; the speed sweep is left out."""
+    for the long routes, ``fixed[scenario]`` for a scenario of a table that fixes its count,
+    as Table III's 5 runs per route), over ``workers``. Cached episodes are what it
+    measures, so the estimate inherits the load of the machine that ran them; the speed sweep
+    is left out."""
+    fixed = fixed or {}
     walls: dict[tuple[str, str, str], dict[tuple[int, int], float]] = {}
     for store_name, rows in all_rows:
         for r in rows:
@@ -457,8 +463,9 @@ def estimate_wall(
     out: dict[str, float] = {}
     for e in sizes:
         cpu = 0.0
-        for (store_name, _, _), eps in walls.items():
+        for (store_name, _, scenario), eps in walls.items():
             n = max(20, e // 10) if store_name == "long" else e
+            n = fixed.get(scenario, n)
             cpu += sum(eps.values()) / len(eps) * n
         out[str(e)] = cpu / workers
     return out

@@ -303,7 +303,12 @@ def build_reports(
         "speed_episodes": speed_eps,
         "long_episodes": long_eps,
         "experiments": [vars(lg) for lg in logs],
-        "estimated_wall_s": estimate_wall(all_rows, max(1, n_workers), (100, 1000)),
+        "estimated_wall_s": estimate_wall(
+            all_rows,
+            max(1, n_workers),
+            (100, 1000),
+            {s: t.episodes for t in cfg.tables if t.episodes for s in t.scenarios},
+        ),
     }
     (out / "timing.json").write_text(json.dumps(timing, indent=2) + "\n")
     (out / "provenance.json").write_text(json.dumps(prov, indent=2, default=repr) + "\n")

@@ -141,3 +141,13 @@ def test_splice_inserts_a_new_section_after_the_table_before_it() -> None:
     )
     assert page.index("## Table III: old") < page.index("## Open") < page.index("## Speed")
     assert page.count("## ") == _PAGE.count("## ") + 1
+
+
+def test_wall_estimate_counts_table3_at_its_fixed_runs() -> None:
+    rows = [
+        {"planner": "a", "scenario": name, "seed": i, "episode": i, "wall_s": 2.0}
+        for name in ("hall_route0", "long_routes")
+        for i in range(3)
+    ]
+    est = rp.estimate_wall([("long", rows)], 1, (1000,), {"hall_route0": 5})
+    assert est["1000"] == pytest.approx(2.0 * 5 + 2.0 * 100)  # 5 runs; 1000 // 10 otherwise
