@@ -18,11 +18,18 @@ What the base does:
   a given scene. Unknown keys are refused. ``info`` of reset: ``family``, ``scene_seed``,
   ``scenario`` (the scene's name).
 * **Stepping the world.** Robot 0 is the learner's; other robots of a scene (``agents8``)
-  follow the straight line to their goals with a path follower (non-reactive peers). One
-  control step (:meth:`LearningEnv._advance`) is the simulator's episode step
+  follow the straight line to their goals with a path follower (non-reactive peers), unless
+  the environment drives every robot (:meth:`LearningEnv.drive_all_robots`, the multi-robot
+  environment :mod:`navkit.learned.multi_env`). One control step
+  (:meth:`LearningEnv._advance_all`) is the simulator's episode step
   (:func:`navkit.sim.advance`, as in :func:`navkit.sim.run_episode`) with every robot's
   command: a collision or arrival ends a robot with its :class:`navkit.sim.Outcome`; the
   episode times out after ``round(time_limit / dt)`` control steps.
+* **Decisions.** A subclass turns an action of robot ``i`` into a :class:`Decision`
+  (:meth:`LearningEnv._begin`): the robot commands it gives one control step at a time, and
+  its reward terms when it ends. :meth:`LearningEnv.step` drives robot 0's decision to its
+  end; the multi-robot environment drives the decisions of all robots at once, each ending
+  on its own.
 * **Frames.** :class:`FrameStack` keeps the last ``N_FRAMES`` costmaps and goal vectors,
   oldest first; the first frame of an episode fills the whole history.
 * **Step results.** :meth:`LearningEnv.step` sums the subclass's reward terms (in their
@@ -36,7 +43,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import gymnasium as gym
 import numpy as np
@@ -123,15 +130,35 @@ class FrameStack:
         return {"costmap": self.costmaps.copy(), "goal": self.goals.reshape(-1).copy()}
 
 
+class Decision(Protocol):
+    """One decision of one robot: the action of a step, driven one control step at a time."""
+
+    def command(self) -> tuple[float, float] | None:
+        """The robot's command ``(v [m/s], delta [rad])`` for the next control step, or None
+        when the decision is over before it (a path driven to its end). Asked again before
+        the step is driven, it returns the same command."""
+        ...
+
+    def stepped(self, report: StepReport, outcome: str | None) -> bool:
+        """Record the control step just driven (``outcome``: the robot's, or None); True when
+        the decision ends with it."""
+        ...
+
+    def finish(self, outcome: str | None) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+        """End the decision: its reward terms, the robot's outcome (the subclass may end the
+        episode itself, e.g. a stall) and extra ``info``."""
+        ...
+
+
 class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
     """Scene sampling, reset, world stepping and step results of a learning environment.
 
     Subclasses set ``reward_terms`` (the names of their ``info`` reward terms, in summation
     order) and ``config_class``, and implement :meth:`_setup` (spaces and own state, at the
-    end of ``__init__``), :meth:`_start` (after the simulation of a new episode is built;
-    returns the first observation), :meth:`_act` (one decision: returns the reward terms,
-    robot 0's outcome or None, and extra ``info``) and :meth:`_observe` (the observation
-    after a decision)."""
+    end of ``__init__``), :meth:`_start_robot` (robot ``i``'s state once the simulation of a
+    new episode is built), :meth:`_begin` (robot ``i``'s :class:`Decision` of an action) and
+    :meth:`_observe` (robot ``i``'s observation). Every per-robot hook takes the robot's
+    index, so the same code drives robot 0 here and every robot of a multi-robot scene."""
 
     metadata: dict[str, Any] = {"render_modes": []}  # noqa: RUF012 - gymnasium API
     reward_terms: ClassVar[tuple[str, ...]] = ()
@@ -159,15 +186,33 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self._limit = 0
         self._peer_follower: Follower | None = None
         self._peer_paths: list[TrackedPath | None] = []
+        self._all_robots = False
         self._setup()
+
+    def drive_all_robots(self) -> None:
+        """Drive every robot of a scene by decisions (no straight-line peers); used by the
+        multi-robot environment, which steps the world itself."""
+        self._all_robots = True
+
+    @property
+    def driven_robots(self) -> int:
+        """Robots driven by decisions in the current scene (1, or all of them)."""
+        sim = self.sim
+        assert sim is not None
+        return len(sim.robots) if self._all_robots else 1
 
     # -- curriculum ----------------------------------------------------------------------
     def set_stage(
         self, families: tuple[str, ...] | list[str], weights: tuple[float, ...] | list[float] = ()
     ) -> None:
         """Curriculum hook: sample episodes from ``families`` with ``weights`` from the next
-        reset on (checked as the config's ``families`` and ``weights``)."""
-        cfg = replace(self.config, families=tuple(families), weights=tuple(weights))
+        reset on (checked as the config's ``families`` and ``weights``; with
+        :meth:`drive_all_robots` as scene families of any robot count)."""
+        fams, ws = tuple(families), tuple(weights)
+        if self._all_robots:
+            cfg: SceneConfig = SceneConfig(families=fams, weights=ws)
+        else:
+            cfg = replace(self.config, families=fams, weights=ws)
         self._families = cfg.families
         self._probs = family_probabilities(cfg.families, cfg.weights)
 
@@ -229,37 +274,58 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
         self.scenario = sc
         self.sim = Simulation(sc, self.sensor, sc.seed)
         self._limit = max(1, round(sc.time_limit / sc.robot.dt))
-        self._start_peers(sc)
-        obs = self._start()
-        return obs, {"family": sc.family, "scene_seed": sc.seed, "scenario": sc.name}
+        if not self._all_robots:
+            self._start_peers(sc)
+        for i in range(self.driven_robots):
+            self._start_robot(i)
+        return self._observe(0), {"family": sc.family, "scene_seed": sc.seed, "scenario": sc.name}
 
     def step(
         self, action: np.ndarray
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
-        sc = self.scenario
-        if self.sim is None or sc is None:
+        if self.sim is None or self.scenario is None:
             raise ConfigError(f"{type(self).__name__}.step called before reset")
-        terms, outcome, extra = self._act(action)
+        decision = self._begin(0, action)
+        outcome: str | None = None
+        while (command := decision.command()) is not None:
+            report, outcome = self._advance(command)
+            if decision.stepped(report, outcome):
+                break
+        reward, terminated, truncated, info = self._result(*decision.finish(outcome))
+        return self._observe(0), reward, terminated, truncated, info
+
+    def _result(
+        self, terms: dict[str, float], outcome: str | None, extra: dict[str, Any]
+    ) -> tuple[float, bool, bool, dict[str, Any]]:
+        """Reward, terminated, truncated and ``info`` of a finished decision."""
+        assert self.scenario is not None
         terminated = outcome is not None and outcome != Outcome.TIMEOUT.value
         truncated = outcome == Outcome.TIMEOUT.value
-        obs = self._observe()
         reward = float(sum(terms[k] for k in self.reward_terms)) * self.config.reward_scale
-        info: dict[str, Any] = {**terms, **extra, "outcome": outcome, "family": sc.family}
+        info: dict[str, Any] = {
+            **terms,
+            **extra,
+            "outcome": outcome,
+            "family": self.scenario.family,
+        }
         if terminated or truncated:
             info["is_success"] = outcome == Outcome.SUCCESS.value
-        return obs, reward, terminated, truncated, info
+        return reward, terminated, truncated, info
 
     # -- subclass hooks ------------------------------------------------------------------
     def _setup(self) -> None:
         """Called at the end of ``__init__``: spaces and the subclass's own state."""
 
-    def _start(self) -> dict[str, np.ndarray]:
+    def _start_robot(self, i: int) -> None:
+        """Robot ``i``'s state at the start of an episode (its first frame)."""
         raise NotImplementedError
 
-    def _act(self, action: np.ndarray) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+    def _begin(self, i: int, action: np.ndarray) -> Decision:
+        """Robot ``i``'s decision of ``action``."""
         raise NotImplementedError
 
-    def _observe(self) -> dict[str, np.ndarray]:
+    def _observe(self, i: int) -> dict[str, np.ndarray]:
+        """Robot ``i``'s observation now."""
         raise NotImplementedError
 
     def _peer_follower_spec(self) -> str:
@@ -292,35 +358,45 @@ class LearningEnv(gym.Env[dict[str, np.ndarray], np.ndarray]):
             cmds[j] = (fc.v, fc.delta)
         return cmds
 
-    def _advance(self, command: tuple[float, float]) -> tuple[StepReport, str | None]:
-        """One control step with robot 0 commanded ``(v [m/s], delta [rad])``: returns the
-        simulator's report and robot 0's outcome (``collision_<kind>``, ``success``,
-        ``timeout`` or None)."""
+    def _advance_all(
+        self, commands: list[tuple[float, float] | None]
+    ) -> tuple[StepReport, list[str | None]]:
+        """One control step with robot ``j`` commanded ``commands[j]`` (``(v [m/s], delta
+        [rad])``, None: not commanded): the simulator's report and each robot's outcome
+        (``collision_<kind>``, ``success``, ``timeout`` for every robot still running at the
+        time limit, or None)."""
         sim = self.sim
         assert sim is not None
+        res = advance(sim, commands)  # the simulator's step rule of an episode
+        out = [None if e is None else e.value for e in res.ended]
+        if sim.steps >= self._limit:
+            out = [
+                Outcome.TIMEOUT.value if o is None and sim.active[j] else o
+                for j, o in enumerate(out)
+            ]
+        return res.report, out
+
+    def _advance(self, command: tuple[float, float]) -> tuple[StepReport, str | None]:
+        """One control step with robot 0 commanded ``command`` and the peers following their
+        lines: the simulator's report and robot 0's outcome."""
         cmds = self._peer_commands()
         cmds[0] = command
-        res = advance(sim, cmds)  # the simulator's step rule of an episode
-        ended = res.ended[0]
-        if ended is not None:
-            return res.report, ended.value
-        if sim.steps >= self._limit:
-            return res.report, Outcome.TIMEOUT.value
-        return res.report, None
+        report, out = self._advance_all(cmds)
+        return report, out[0]
 
-    def _sensor_frame(self) -> tuple[np.ndarray, np.ndarray, RobotState]:
-        """Robot 0's costmap ``(n, n)`` uint8, relative goal ``(x, y, alpha)`` [m, m, rad]
-        and state, now."""
+    def _sensor_frame(self, i: int = 0) -> tuple[np.ndarray, np.ndarray, RobotState]:
+        """Robot ``i``'s costmap ``(n, n)`` uint8, relative goal ``(x, y, alpha)`` [m, m,
+        rad] and state, now."""
         sim = self.sim
         assert sim is not None
-        st = sim.robots[0].state
-        cm = sim.costmap_renderer.render(sim.scan(0))
-        return cm, relative_goal(st.x, st.y, st.theta, sim.goals[0]), st
+        st = sim.robots[i].state
+        cm = sim.costmap_renderer.render(sim.scan(i))
+        return cm, relative_goal(st.x, st.y, st.theta, sim.goals[i]), st
 
-    def _goal_distance(self) -> float:
-        """Distance [m] from robot 0's rear-axle centre to its goal."""
+    def _goal_distance(self, i: int = 0) -> float:
+        """Distance [m] from robot ``i``'s rear-axle centre to its goal."""
         sim = self.sim
         assert sim is not None
-        st = sim.robots[0].state
-        g = sim.goals[0]
+        st = sim.robots[i].state
+        g = sim.goals[i]
         return math.hypot(st.x - g[0], st.y - g[1])

@@ -36,7 +36,8 @@ Scenes, reset options (``{"family": f, "scene_seed": s}``), peers, frame history
 step result come from :class:`navkit.learned.env_base.LearningEnv`: training scenes use the
 seed plan's ``train`` seeds. In multi-robot families (``agents8``) the policy drives robot 0;
 the other robots follow the straight line to their goals with the follower (non-reactive
-peers: full self-play, all robots driven by the learner, is not implemented).
+peers). The multi-robot environment :mod:`navkit.learned.multi_env` drives every robot by
+its own options (self-play) with this environment's decisions, observations and rewards.
 """
 
 from __future__ import annotations
@@ -52,11 +53,12 @@ from navkit.learned.env_base import N_FRAMES, FrameStack, LearningEnv, SceneConf
 
 from navkit.config import NavkitError, require
 from navkit.paths import TrackedPath
-from navkit.planning import PATH_EXTENSIONS, PathPlan
+from navkit.planning import PATH_EXTENSIONS, Follower, PathPlan
 from navkit.registry import make_follower
 from navkit.robot import RobotConfig
 from navkit.seeds import seed_range
 from navkit.sensing import SensorConfig
+from navkit.sim import StepReport
 
 ENV_ID = "navkit/PathRL-v0"
 GOAL_DIM = 3
@@ -211,6 +213,97 @@ def encode_goal(rel: np.ndarray, goal_scale: float) -> np.ndarray:
     return np.clip(out, -10.0, 10.0)
 
 
+class _PathRobot:
+    """One robot's own state in :class:`PathRLEnv`: its frames, follower and last path."""
+
+    def __init__(self, env: PathRLEnv) -> None:
+        self.frames = FrameStack(env.sensor.costmap_size, env.config.goal_dim)
+        self.follower = make_follower(env.config.follower)
+        self.last_plan: PathPlan | None = None
+
+
+class _PathDecision:
+    """One option of robot ``i``: its Bézier path, driven until it ends or is interrupted."""
+
+    def __init__(self, env: PathRLEnv, i: int, action: np.ndarray) -> None:
+        sim, sc, cfg = env.sim, env.scenario, env.config
+        assert sim is not None and sc is not None
+        self.env, self.i, self.robot = env, i, env._robots[i]
+        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
+        ctrl = cfg.control_points(a, sim.robots[i].state.delta, sc.robot)
+        self.r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
+        self.length = bezier.path_length(ctrl)
+        self.r_str = cfg.eps2 * (3 * bezier.D_LONG - self.length) if cfg.use_straight else 0.0
+        st = sim.robots[i].state
+        plan = PathPlan(
+            bezier.world_poses(ctrl, st.pose), speed=cfg.speed, extension=cfg.path_extension
+        )
+        self.robot.last_plan = plan
+        self.tp = TrackedPath(plan)
+        self.robot.follower.new_path(self.tp)
+        self.d0 = env._goal_distance(i)
+        self.steps = 0
+        self.steer_change = 0.0
+        self.steering: list[float] = []
+        self.interrupted = False
+        self.sensor_frames = cfg.frames == "sensor"
+        self._pending: tuple[float, float] | None = None
+        self._delta_before = 0.0
+
+    def command(self) -> tuple[float, float] | None:
+        if self._pending is not None:
+            return self._pending
+        if self.steps >= self.env.config.max_control_steps:
+            return None
+        sim = self.env.sim
+        assert sim is not None
+        st = sim.robots[self.i].state
+        self.tp.update(st.x, st.y)
+        fc = self.robot.follower.command(st, self.tp, False)
+        if fc.done:
+            return None
+        self._delta_before = st.delta
+        self._pending = (fc.v, fc.delta)
+        return self._pending
+
+    def stepped(self, report: StepReport, outcome: str | None) -> bool:
+        sim = self.env.sim
+        assert sim is not None
+        self._pending = None
+        self.steps += 1
+        delta = sim.robots[self.i].state.delta
+        self.steer_change += abs(delta - self._delta_before)
+        self.steering.append(float(delta))
+        if self.sensor_frames:
+            self.robot.frames.push(*self.env._frame(self.i))
+        if outcome is not None:
+            return True
+        if report.clearance[self.i] < self.env.config.safety_distance:
+            self.interrupted = True
+            return True
+        return False
+
+    def finish(self, outcome: str | None) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+        env, cfg = self.env, self.env.config
+        if not self.sensor_frames or self.steps == 0:  # sensor frames: nothing driven, no frame
+            self.robot.frames.push(*env._frame(self.i))
+        terms = {
+            "r_goal": cfg.r_goal if outcome == "success" else 0.0,
+            "r_safe": cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0,
+            "r_curvature": self.r_curv,
+            "r_straight": self.r_str,
+            "r_progress": cfg.progress_reward * (self.d0 - env._goal_distance(self.i)),
+            "r_steer_change": -cfg.steer_change_penalty * self.steer_change,
+        }
+        extra = {
+            "control_steps": self.steps,
+            "steering": self.steering,
+            "interrupted": self.interrupted,
+            "path_length": self.length,
+        }
+        return terms, outcome, extra
+
+
 class PathRLEnv(LearningEnv):
     """Gymnasium environment of PathRL (see the module docstring)."""
 
@@ -222,83 +315,38 @@ class PathRLEnv(LearningEnv):
         config = self.config
         self.observation_space = observation_space(self.sensor, config)
         self.action_space = action_space()
-        self._frames = FrameStack(self.sensor.costmap_size, config.goal_dim)
-        self.follower = make_follower(config.follower)
-        self.last_plan: PathPlan | None = None
+        self._robots: list[_PathRobot] = [_PathRobot(self)]
+
+    @property
+    def follower(self) -> Follower:
+        """Robot 0's path follower."""
+        return self._robots[0].follower
+
+    @property
+    def last_plan(self) -> PathPlan | None:
+        """Robot 0's last path (None before its first decision of an episode)."""
+        return self._robots[0].last_plan
 
     def _peer_follower_spec(self) -> str:
         return self.config.follower
 
-    def _frame(self) -> tuple[np.ndarray, np.ndarray]:
-        cm, rel, st = self._sensor_frame()
+    def _frame(self, i: int = 0) -> tuple[np.ndarray, np.ndarray]:
+        cm, rel, st = self._sensor_frame(i)
         assert self.scenario is not None
         return cm, self.config.frame_vector(rel, st.delta, self.scenario.robot)
 
-    def _observe(self) -> dict[str, np.ndarray]:
-        return self._frames.observation()
+    def _observe(self, i: int) -> dict[str, np.ndarray]:
+        return self._robots[i].frames.observation()
 
-    def _start(self) -> dict[str, np.ndarray]:
+    def _start_robot(self, i: int) -> None:
         assert self.scenario is not None
-        self.follower.reset(self.scenario.robot)
-        self._frames.reset(*self._frame())
-        self.last_plan = None
-        return self._observe()
+        while len(self._robots) <= i:
+            self._robots.append(_PathRobot(self))
+        rb = self._robots[i]
+        rb.follower.reset(self.scenario.robot)
+        rb.frames.reset(*self._frame(i))
+        rb.last_plan = None
 
-    def _act(self, action: np.ndarray) -> tuple[dict[str, float], str | None, dict[str, Any]]:
-        """Drive one Bézier path (the option) until it ends or is interrupted."""
-        sim, sc, cfg = self.sim, self.scenario, self.config
-        assert sim is not None and sc is not None
-        a = np.clip(np.asarray(action, dtype=float).reshape(-1), -1.0, 1.0)
-        ctrl = cfg.control_points(a, sim.robots[0].state.delta, sc.robot)
-        r_curv = bezier.curvature_reward(ctrl, cfg.eps1)
-        length = bezier.path_length(ctrl)
-        r_str = cfg.eps2 * (3 * bezier.D_LONG - length) if cfg.use_straight else 0.0
-        st = sim.robots[0].state
-        plan = PathPlan(
-            bezier.world_poses(ctrl, st.pose), speed=cfg.speed, extension=cfg.path_extension
-        )
-        self.last_plan = plan
-        tp = TrackedPath(plan)
-        self.follower.new_path(tp)
-        d0 = self._goal_distance()
-        steps = 0
-        steer_change = 0.0
-        steering: list[float] = []
-        outcome: str | None = None
-        interrupted = False
-        sensor_frames = cfg.frames == "sensor"
-        while steps < cfg.max_control_steps:
-            st = sim.robots[0].state
-            tp.update(st.x, st.y)
-            fc = self.follower.command(st, tp, False)
-            if fc.done:
-                break
-            delta_before = st.delta
-            rep, outcome = self._advance((fc.v, fc.delta))
-            steps += 1
-            steer_change += abs(sim.robots[0].state.delta - delta_before)
-            steering.append(float(sim.robots[0].state.delta))
-            if sensor_frames:
-                self._frames.push(*self._frame())
-            if outcome is not None:
-                break
-            if rep.clearance[0] < cfg.safety_distance:
-                interrupted = True
-                break
-        if not sensor_frames or steps == 0:  # sensor frames: nothing driven, no frame yet
-            self._frames.push(*self._frame())
-        terms = {
-            "r_goal": cfg.r_goal if outcome == "success" else 0.0,
-            "r_safe": cfg.r_col if outcome is not None and outcome.startswith("collision") else 0.0,
-            "r_curvature": r_curv,
-            "r_straight": r_str,
-            "r_progress": cfg.progress_reward * (d0 - self._goal_distance()),
-            "r_steer_change": -cfg.steer_change_penalty * steer_change,
-        }
-        extra = {
-            "control_steps": steps,
-            "steering": steering,
-            "interrupted": interrupted,
-            "path_length": length,
-        }
-        return terms, outcome, extra
+    def _begin(self, i: int, action: np.ndarray) -> _PathDecision:
+        """Robot ``i``'s Bézier path (the option), driven until it ends or is interrupted."""
+        return _PathDecision(self, i, action)

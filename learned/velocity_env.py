@@ -61,7 +61,8 @@ curriculum stage (:meth:`VelocityEnv.set_stage`), reset options (``{"family": f,
 "scene_seed": s}``) and the step result come from
 :class:`navkit.learned.env_base.LearningEnv`: training scenes use the seed plan's ``train``
 seeds; each worker keeps a pool of recent scenes and draws a new one with probability
-``new_scene_prob``. Multi-robot families (``agents8``) are refused: the env drives one robot.
+``new_scene_prob``. Multi-robot families (``agents8``) and scenes are refused: the env drives
+one robot; :mod:`navkit.learned.multi_env` drives every robot of such a scene.
 """
 
 from __future__ import annotations
@@ -81,6 +82,7 @@ from navkit.planning import Observation
 from navkit.robot import RobotConfig, RobotState
 from navkit.scenarios import Scenario
 from navkit.sensing import SensorConfig
+from navkit.sim import StepReport
 
 ENV_ID = "navkit/Velocity-v0"
 MULTI_ROBOT_FAMILIES = ("agents8",)
@@ -159,7 +161,8 @@ class VelocityEnvConfig(SceneConfig):
             require(
                 f not in MULTI_ROBOT_FAMILIES,
                 "families",
-                f"{f!r} has several robots; Velocity-v0 drives one robot",
+                f"{f!r} has several robots; Velocity-v0 drives one robot (several robots: "
+                "navkit.learned.multi_env.MultiRobotEnv)",
             )
         require(0 < self.max_speed, "max_speed", "must be positive")
         require(0 < self.max_steer < math.pi / 2, "max_steer", "must be in (0, pi/2)")
@@ -311,6 +314,69 @@ class FrameHistory:
         return {"costmap": cm, "goal": goal}
 
 
+class _VelocityRobot:
+    """One robot's own state in :class:`VelocityEnv`: frame history, last observation and
+    the distances [m] to its goal of the stall window."""
+
+    def __init__(self, history: FrameHistory, dist: float, window: int) -> None:
+        self.history = history
+        self.obs: dict[str, np.ndarray] = {}
+        self.dist = dist
+        self.dist_window: deque[float] = deque([dist], maxlen=window + 1)
+
+
+class _VelocityDecision:
+    """One control step of robot ``i`` commanded by a velocity action."""
+
+    def __init__(self, env: VelocityEnv, i: int, action: np.ndarray) -> None:
+        sim, cfg = env.sim, env.config
+        assert sim is not None
+        self.env, self.i = env, i
+        self.cmd: tuple[float, float] | None = action_to_command(
+            action, cfg.max_speed, cfg.max_steer
+        )
+        self.prev_delta = sim.robots[i].state.delta
+        self.clearance = math.inf
+
+    def command(self) -> tuple[float, float] | None:
+        return self.cmd
+
+    def stepped(self, report: StepReport, outcome: str | None) -> bool:
+        self.cmd = None
+        self.clearance = float(report.clearance[self.i])
+        return True
+
+    def finish(self, outcome: str | None) -> tuple[dict[str, float], str | None, dict[str, Any]]:
+        env, i = self.env, self.i
+        sim, rb, rw = env.sim, env._robots[i], env.config.reward
+        assert sim is not None
+        st = sim.robots[i].state
+        dist = env._goal_distance(i)
+        terms = {
+            "r_arrival": rw.arrival if outcome == "success" else 0.0,
+            "r_collision": 0.0,
+            "r_progress": rw.progress * (rb.dist - dist),
+            "r_steer": -rw.steer * max(0.0, abs(st.delta) - rw.steer_free),
+            "r_steer_change": -rw.steer_change * abs(st.delta - self.prev_delta),
+            "r_time": -rw.time,
+            "r_stall": 0.0,
+        }
+        if outcome is not None and outcome.startswith("collision"):
+            terms["r_collision"] = rw.collision
+        rb.dist = dist
+        window = rb.dist_window
+        window.append(dist)
+        stalled = (
+            rw.stall > 0 and len(window) == window.maxlen and window[0] - dist < rw.stall_distance
+        )
+        if stalled and outcome in (None, "timeout"):
+            terms["r_stall"] = -rw.stall
+            outcome = "stall"
+        rb.obs = rb.history.add_frame(*env._frame(i))
+        extra = {"v": st.v, "delta": st.delta, "clearance": self.clearance, "steps": sim.steps}
+        return terms, outcome, extra
+
+
 class VelocityEnv(LearningEnv):
     """One robot driven by velocity commands in navkit scenarios (see module docstring)."""
 
@@ -322,84 +388,47 @@ class VelocityEnv(LearningEnv):
         config = self.config
         self.observation_space = observation_space(config, self.sensor)
         self.action_space = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
-        self._history: FrameHistory | None = None
-        self._obs: dict[str, np.ndarray] = {}
-        self._dist = 0.0
-        self._dist_window: deque[float] = deque()
+        self._robots: list[_VelocityRobot] = []
 
     def _prepare(self, sc: Scenario) -> Scenario:
-        if len(sc.robots) != 1:
+        if len(sc.robots) != 1 and not self._all_robots:
             raise ConfigError(
-                f"scenario {sc.name}: has {len(sc.robots)} robots; Velocity-v0 drives one robot"
+                f"scenario {sc.name}: has {len(sc.robots)} robots; Velocity-v0 drives one robot "
+                "(several robots: navkit.learned.multi_env.MultiRobotEnv)"
             )
         changes: dict[str, Any] = {"robot": robot_config_for(self.config, sc.robot)}
         if self.config.time_limit > 0:
             changes["time_limit"] = self.config.time_limit
         return dataclasses.replace(sc, **changes)
 
-    def _frame(self) -> tuple[Any, ...]:
-        """The current frame straight from the simulator (what ``sim.observe(0, costmap=True)``
-        gives the planners, without building the full :class:`Observation`)."""
-        frame = self._sensor_frame()
+    def _frame(self, i: int = 0) -> tuple[Any, ...]:
+        """Robot ``i``'s current frame straight from the simulator (what ``sim.observe(i,
+        costmap=True)`` gives the planners, without building the full :class:`Observation`)."""
+        frame = self._sensor_frame(i)
         if not self.config.pedestrian_map:
             return frame
         sim = self.sim
         assert sim is not None
-        x, y, _ = sim.sensor_pose(0)
+        x, y, _ = sim.sensor_pose(i)
         pos, vel, rad, _k = sim.world.agent_discs()
         if len(pos):
             seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < self.sensor.sensor_range
             pos, vel, rad = pos[seen], vel[seen], rad[seen]
         return (*frame, pos, vel, rad)
 
-    def _start(self) -> dict[str, np.ndarray]:
+    def _start_robot(self, i: int) -> None:
         sc = self.scenario
         assert sc is not None
-        self._history = FrameHistory(self.config, self.sensor, sc.robot)
-        self._dist = self._goal_distance()
         window = max(1, round(self.config.reward.stall_window / sc.robot.dt))
-        self._dist_window = deque([self._dist], maxlen=window + 1)
-        self._obs = self._history.add_frame(*self._frame(), new_episode=True)
-        return self._obs
-
-    def _observe(self) -> dict[str, np.ndarray]:
-        return self._obs
-
-    def _act(self, action: np.ndarray) -> tuple[dict[str, float], str | None, dict[str, Any]]:
-        """One control step of the commanded ``(v, delta)``."""
-        sim, hist = self.sim, self._history
-        assert sim is not None and hist is not None
-        cfg = self.config
-        rw = cfg.reward
-        prev_delta = sim.robots[0].state.delta
-        rep, outcome = self._advance(action_to_command(action, cfg.max_speed, cfg.max_steer))
-        st = sim.robots[0].state
-        dist = self._goal_distance()
-        terms = {
-            "r_arrival": rw.arrival if outcome == "success" else 0.0,
-            "r_collision": 0.0,
-            "r_progress": rw.progress * (self._dist - dist),
-            "r_steer": -rw.steer * max(0.0, abs(st.delta) - rw.steer_free),
-            "r_steer_change": -rw.steer_change * abs(st.delta - prev_delta),
-            "r_time": -rw.time,
-            "r_stall": 0.0,
-        }
-        if outcome is not None and outcome.startswith("collision"):
-            terms["r_collision"] = rw.collision
-        self._dist = dist
-        window = self._dist_window
-        window.append(dist)
-        stalled = (
-            rw.stall > 0 and len(window) == window.maxlen and window[0] - dist < rw.stall_distance
+        rb = _VelocityRobot(
+            FrameHistory(self.config, self.sensor, sc.robot), self._goal_distance(i), window
         )
-        if stalled and outcome in (None, "timeout"):
-            terms["r_stall"] = -rw.stall
-            outcome = "stall"
-        self._obs = hist.add_frame(*self._frame())
-        extra = {
-            "v": st.v,
-            "delta": st.delta,
-            "clearance": float(rep.clearance[0]),
-            "steps": sim.steps,
-        }
-        return terms, outcome, extra
+        rb.obs = rb.history.add_frame(*self._frame(i), new_episode=True)
+        self._robots[i:] = [rb]
+
+    def _observe(self, i: int) -> dict[str, np.ndarray]:
+        return self._robots[i].obs
+
+    def _begin(self, i: int, action: np.ndarray) -> _VelocityDecision:
+        """One control step of the commanded ``(v, delta)``."""
+        return _VelocityDecision(self, i, action)
