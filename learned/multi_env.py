@@ -1,0 +1,246 @@
+"""Multi-robot learning environment: a PettingZoo ``ParallelEnv`` driving every robot of a scene.
+
+:class:`MultiRobotEnv` runs a scene with several robots (the ``agents8`` family, or any
+scenario given to ``reset``) where each robot is one agent, ``"robot_0"``, ``"robot_1"``, ...
+It is built on the single-robot environments, not beside them: an inner
+:class:`~navkit.learned.pathrl_env.PathRLEnv` (``action="path"``) or
+:class:`~navkit.learned.velocity_env.VelocityEnv` (``action="velocity"``) set to drive every
+robot (:meth:`~navkit.learned.env_base.LearningEnv.drive_all_robots`) gives each robot the
+same observations, decisions, reward terms and ``info`` as robot 0 of the single-robot
+environment; this module only steps their decisions together.
+
+Decision timing. A velocity action is one control step, so every live robot decides at every
+step. A path action (PathRL's option) lasts until the robot's own path ends or is interrupted,
+which differs between robots. One :meth:`MultiRobotEnv.step` drives the world control step by
+control step until at least one robot's decision ends (or the robots' episodes end). Every
+live agent appears in every returned dict (observation, reward, terminated, truncated, info)
+at every step, and the actions of the agents that are not deciding are ignored (a no-op):
+``infos[agent]["deciding"]`` says whether the agent's next action is used. This keeps the
+agent set fixed between episode ends, as the parallel API and the libraries that batch
+PettingZoo agents expect (agents only leave when they terminate or truncate, and the API
+test's actions go to every live agent); the alternative, dropping the non-deciding agents
+from the observation dict, makes the API's own test warn that live agents got no
+observation. A non-deciding agent's reward is 0 at that step; its decision's reward arrives
+at the step the decision ends, so the sum of an agent's rewards is its episode return as in
+the single-robot environment, and a learner stores one transition per ended decision
+(previous decision observation, its action, the reward, the observation now).
+
+Episode end. A robot ends on its own outcome (collision, arrival, a velocity stall, or the
+scene's time limit for every robot still running); ``terminated`` / ``truncated`` follow the
+single-robot rule, the agent leaves ``agents`` after that step and its robot leaves the world
+(as the simulator removes a robot that has arrived or collided). When no agent is left the
+episode is over and ``reset`` starts the next one.
+
+Scenes: ``families`` (and ``weights``) are sampled at reset from the seed plan's train seeds
+with the inner environment's RNG (``reset(seed=...)`` makes episodes reproducible); reset
+options ``family`` / ``scene_seed`` / ``scenario`` as in the single-robot environments;
+``possible_agents`` are the robots of the current scene (fixed within a family). PettingZoo's
+test passes ``options={"options": 1}``: keys other than those three are ignored with a
+warning, since the ParallelEnv convention is that envs accept options they do not use.
+
+Bad input (one :class:`navkit.config.ConfigError` each): an action for an agent that is not
+present, a non-finite or wrongly shaped action, a missing action of a deciding agent, a step
+before reset or after the episode ended.
+"""
+
+from __future__ import annotations
+
+import functools
+import warnings
+from collections.abc import Mapping
+from typing import Any, Literal
+
+import gymnasium as gym
+import numpy as np
+from navkit.learned.env_base import RESET_OPTIONS, Decision, LearningEnv, SceneConfig
+from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
+from navkit.learned.velocity_env import VelocityEnv, VelocityEnvConfig
+from pettingzoo import ParallelEnv
+
+from navkit.config import ConfigError
+from navkit.scenarios import Scenario, make_scenario
+from navkit.sensing import SensorConfig
+
+ENV_NAME = "navkit_multi_robot_v0"
+ActionKind = Literal["path", "velocity"]
+ACTION_KINDS: tuple[str, ...] = ("path", "velocity")
+
+
+def agent_name(i: int) -> str:
+    """The agent id of robot ``i``."""
+    return f"robot_{i}"
+
+
+class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
+    """Every robot of a scene is an agent (see the module docstring).
+
+    :param action: ``"path"`` (PathRL's Bézier path action) or ``"velocity"`` (``(v, delta)``
+        every control step).
+    :param config: the inner environment's config (:class:`PathRLEnvConfig` or
+        :class:`VelocityEnvConfig`, or a mapping of one); its ``families`` are not used.
+    :param families: scenario families sampled at reset (default ``("agents8",)``).
+    :param weights: their sampling weights (empty: uniform).
+    :param sensor: the sensor of every robot.
+    """
+
+    metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": []}  # noqa: RUF012 - API
+
+    def __init__(
+        self,
+        action: ActionKind = "path",
+        config: SceneConfig | Mapping[str, Any] | None = None,
+        families: tuple[str, ...] | list[str] = ("agents8",),
+        weights: tuple[float, ...] | list[float] = (),
+        sensor: SensorConfig | None = None,
+    ) -> None:
+        if action not in ACTION_KINDS:
+            raise ConfigError(f"action: unknown {action!r}; known: {list(ACTION_KINDS)}")
+        self.action_kind = action
+        inner: LearningEnv
+        if action == "path":
+            inner = PathRLEnv(config if config is not None else PathRLEnvConfig(), sensor)
+        else:
+            inner = VelocityEnv(config if config is not None else VelocityEnvConfig(), sensor)
+        inner.drive_all_robots()
+        inner.set_stage(families, weights)
+        self.env = inner
+        self.render_mode = None
+        self._decisions: dict[int, Decision] = {}
+        self._deciding: set[int] = set()
+        self.agents: list[str] = []
+        sc = make_scenario(inner._families[0], 0)
+        self.possible_agents = [agent_name(i) for i in range(len(sc.robots))]
+
+    # -- spaces --------------------------------------------------------------------------
+    @functools.cache  # noqa: B019 - one space object per env, as the API requires
+    def observation_space(self, agent: str) -> gym.spaces.Space[Any]:
+        return self.env.observation_space
+
+    @functools.cache  # noqa: B019
+    def action_space(self, agent: str) -> gym.spaces.Space[Any]:
+        return self.env.action_space
+
+    # -- API -----------------------------------------------------------------------------
+    @property
+    def scenario(self) -> Scenario | None:
+        """The scene of the current episode."""
+        return self.env.scenario
+
+    def set_stage(
+        self, families: tuple[str, ...] | list[str], weights: tuple[float, ...] | list[float] = ()
+    ) -> None:
+        """Curriculum hook: the families sampled from the next reset on."""
+        self.env.set_stage(families, weights)
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, dict[str, np.ndarray]], dict[str, dict[str, Any]]]:
+        opts = dict(options or {})
+        unused = sorted(set(opts) - set(RESET_OPTIONS))
+        if unused:
+            warnings.warn(
+                f"{ENV_NAME} reset: ignoring option(s) {unused}; used: {list(RESET_OPTIONS)}",
+                stacklevel=2,
+            )
+            opts = {k: v for k, v in opts.items() if k in RESET_OPTIONS}
+        _, info = self.env.reset(seed=seed, options=opts)
+        sim = self.env.sim
+        assert sim is not None
+        n = len(sim.robots)
+        self.possible_agents = [agent_name(i) for i in range(n)]
+        self.agents = list(self.possible_agents)
+        self._decisions = {}
+        self._deciding = set(range(n))
+        obs = {agent_name(i): self.env._observe(i) for i in range(n)}
+        infos = {agent_name(i): {**info, "deciding": True} for i in range(n)}
+        return obs, infos
+
+    def step(
+        self, actions: Mapping[str, Any]
+    ) -> tuple[
+        dict[str, dict[str, np.ndarray]],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        env = self.env
+        if env.sim is None:
+            raise ConfigError(f"{ENV_NAME}: step called before reset")
+        if not self.agents:
+            raise ConfigError(f"{ENV_NAME}: step called after the episode ended (call reset)")
+        self._check(actions)
+        for i in sorted(self._deciding):
+            self._decisions[i] = env._begin(i, np.asarray(actions[agent_name(i)]))
+        self._deciding = set()
+        ended = self._drive()
+        sim = env.sim
+        live = list(self.agents)
+        obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
+        for a in live:
+            i = int(a.rsplit("_", 1)[1])
+            obs[a] = env._observe(i)
+            if i in ended:
+                rew[a], term[a], trunc[a], infos[a] = ended[i]
+                infos[a]["deciding"] = not (term[a] or trunc[a])
+            else:
+                rew[a], term[a], trunc[a], infos[a] = 0.0, False, False, {"deciding": False}
+            if term[a] or trunc[a]:
+                sim.active[i] = False  # the robot leaves the world (a stall, a time-out)
+        self.agents = [a for a in live if not (term[a] or trunc[a])]
+        self._deciding = {i for i in self._deciding if agent_name(i) in self.agents}
+        return obs, rew, term, trunc, infos
+
+    def close(self) -> None:
+        self.env.close()
+
+    # -- internals -----------------------------------------------------------------------
+    def _check(self, actions: Mapping[str, Any]) -> None:
+        present = set(self.agents)
+        unknown = sorted(set(actions) - present)
+        if unknown:
+            raise ConfigError(
+                f"{ENV_NAME}: action for agent(s) {unknown} not present; present: {self.agents}"
+            )
+        shape = self.env.action_space.shape
+        for a, act in actions.items():
+            arr = np.asarray(act, dtype=float)
+            if arr.shape != shape:
+                raise ConfigError(f"{ENV_NAME}: action of {a}: shape {arr.shape}, expected {shape}")
+            if not np.all(np.isfinite(arr)):
+                raise ConfigError(f"{ENV_NAME}: action of {a} is not finite: {arr.tolist()}")
+        missing = sorted(agent_name(i) for i in self._deciding if agent_name(i) not in actions)
+        if missing:
+            raise ConfigError(f"{ENV_NAME}: no action for deciding agent(s) {missing}")
+
+    def _drive(self) -> dict[int, tuple[float, bool, bool, dict[str, Any]]]:
+        """Control steps until at least one robot's decision ends: those robots' results."""
+        env = self.env
+        sim = env.sim
+        assert sim is not None
+        ended: dict[int, tuple[float, bool, bool, dict[str, Any]]] = {}
+
+        def finish(i: int, outcome: str | None) -> None:
+            ended[i] = env._result(*self._decisions.pop(i).finish(outcome))
+            self._deciding.add(i)
+
+        while self._decisions and not ended:
+            commands: list[tuple[float, float] | None] = [None] * len(sim.robots)
+            for i, d in list(self._decisions.items()):
+                cmd = d.command()
+                if cmd is None:
+                    finish(i, None)
+                else:
+                    commands[i] = cmd
+            if ended:  # decide before the world moves on (the others keep their commands)
+                break
+            report, outcomes = env._advance_all(commands)
+            for i, d in list(self._decisions.items()):
+                if d.stepped(report, outcomes[i]):
+                    finish(i, outcomes[i])
+        return ended
+
+
+def parallel_env(**kwargs: Any) -> MultiRobotEnv:
+    """PettingZoo's constructor convention: ``parallel_env(action=..., families=...)``."""
+    return MultiRobotEnv(**kwargs)
