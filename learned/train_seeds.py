@@ -13,8 +13,7 @@ Executors:
 
 * ``local`` (default): the seeds one after another in this process;
 * ``ray``: one Ray task per seed on a Ray cluster (``--address``: ``auto``, ``HOST:6379`` or
-  ``local`` for a private one; :class:`navkit.evaluation.ray_executor.RayExecutor` makes the
-  connection), each task reserving the CPUs its run uses (:func:`cores_needed`, or
+  ``local`` for a private one), each task reserving the CPUs its run uses (:func:`cores_needed`, or
   ``--num-cpus``), so a node runs as many seeds at once as its CPUs hold. The tasks write
   into ``--out`` directly: every node must see that folder at the same path (one machine,
   or a shared file system); a task on a node that does not see it fails with a message
@@ -56,6 +55,8 @@ RAY_RETRIES = 1
 """Ray reruns of a seed whose worker process or node died (the rerun resumes from the
 seed's checkpoint)."""
 EXECUTORS = ("local", "ray")
+LOCAL_ADDRESS = "local"
+"""``--address local``: a private Ray cluster on this machine for this command only."""
 
 Status = Literal["finished", "skipped", "failed"]
 
@@ -383,23 +384,65 @@ def run_seeds(
     return sorted(results, key=lambda r: r.seed)
 
 
+class RayConnectionError(NavkitError):
+    """``--executor ray`` cannot start: ray not installed, no cluster at ``--address``, or no
+    node large enough for one seed's task."""
+
+
+def check_reachable(address: str, timeout_s: float = 5.0) -> None:
+    """Fail fast if ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts no TCP connection within
+    ``timeout_s`` [s] (Ray itself retries an unreachable address for minutes); ``auto`` is
+    left to Ray. The evaluation harness's Ray executor makes the same check: the learned
+    package may not import its module (tests/test_imports.py, rule 2)."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise RayConnectionError(
+            f"--address {address}: cannot reach a Ray head there ({e}); is `ray start --head` "
+            "running on that machine and the port open (see docs/ray.md)?"
+        ) from None
+
+
 def _connect(address: str | None, cpus: int, ray_init: dict[str, Any] | None) -> tuple[Any, bool]:
-    """Connect to the cluster of ``--address`` (an unreachable one is a one-line error) and
-    check that some node has ``cpus`` CPUs for one seed's task."""
-    from navkit.evaluation.ray_executor import LOCAL_ADDRESS, RayExecutor, RayExecutorError
+    """Connect to the cluster of ``--address`` (``auto`` by default; ``local``: a private
+    one on this machine; an existing connection of this process is used as it is) and check
+    that some node has ``cpus`` CPUs for one seed's task. True with the module if this call
+    made the connection."""
+    try:
+        import ray
+    except ImportError:
+        raise RayConnectionError(
+            "--executor ray needs the optional dependency ray: pip install 'navkit[ray]'"
+        ) from None
+    owns = not ray.is_initialized()
+    if owns:
+        import logging
 
-    addr = address or "auto"
-    ex = RayExecutor(address=None if addr == LOCAL_ADDRESS else addr, init_kwargs=ray_init or {})
-    owns = ex.connect(max(cpus, os.cpu_count() or 1))
-    import ray
-
-    biggest = max(
-        (float(n["Resources"].get("CPU", 0)) for n in ray.nodes() if n["Alive"]), default=0
-    )
+        kwargs: dict[str, Any] = {"logging_level": logging.WARNING, **(ray_init or {})}
+        addr = address or "auto"
+        if addr == LOCAL_ADDRESS:
+            kwargs.setdefault("include_dashboard", False)
+            ray.init(num_cpus=max(cpus, os.cpu_count() or 1), **kwargs)
+        else:
+            check_reachable(addr)
+            try:
+                ray.init(address=addr, **kwargs)
+            except ConnectionError as e:
+                raise RayConnectionError(
+                    f"--address {addr}: no Ray cluster to connect to ({e}); start one with "
+                    "`ray start --head` (see docs/ray.md) or use --address local"
+                ) from None
+    alive = [n for n in ray.nodes() if n.get("Alive")]
+    biggest = max((float(n["Resources"].get("CPU", 0)) for n in alive), default=0.0)
     if biggest < cpus:
         if owns:
             ray.shutdown()
-        raise RayExecutorError(
+        raise RayConnectionError(
             f"--num-cpus: a seed's task needs {cpus} CPUs and the largest node of the Ray "
             f"cluster has {biggest:g}; pass a smaller --num-cpus or add a larger node"
         )
@@ -448,8 +491,10 @@ def _run_on_ray(
 __all__ = [
     "EXECUTORS",
     "SEEDS_FILE",
+    "RayConnectionError",
     "SeedJob",
     "SeedResult",
+    "check_reachable",
     "cores_needed",
     "is_finished",
     "own_config",

@@ -123,6 +123,15 @@ class TestCommandLine:
         assert "cannot reach a Ray head" in err or "needs the optional dependency ray" in err
         assert not out.exists() and calls == []
 
+    def test_reachability_is_checked_before_ray_is_asked(self) -> None:
+        with socket.socket() as sock:
+            sock.bind(("127.0.0.1", 0))
+            port = sock.getsockname()[1]
+            for addr in (f"127.0.0.1:{port}", f"ray://127.0.0.1:{port}"):
+                with pytest.raises(ts.RayConnectionError, match="cannot reach a Ray head"):
+                    ts.check_reachable(addr, timeout_s=1.0)
+        ts.check_reachable("auto")  # left to Ray
+
     def test_seeds_run_in_order_each_in_its_folder_with_its_own_command(
         self, tmp_path: Path, capsys: Any, monkeypatch: Any
     ) -> None:
