@@ -64,7 +64,7 @@ CODE_ROOTS = ("navkit.sim", "navkit.metrics", "navkit.scenarios", "navkit.agents
 CODE_EXCLUDED = (
     "navkit.registry",
     "navkit.cli",
-    "navkit.train_cli",
+    "navkit.learned.train_cli",
     "navkit.demo",
     "navkit.check",
     "navkit.render",
