@@ -174,6 +174,7 @@ class SeedResult:
     """Training wall time of the seed's final model [s] (its chain whole, resumed segments
     included), from its metadata."""
     host: str = ""
+    """The machine (and Ray node) that trained it."""
     error: str | None = None
 
     @classmethod
@@ -197,7 +198,7 @@ def run_job(job: SeedJob) -> SeedResult:
     from navkit.learned.trainer import train
 
     folder = Path(job.out)
-    host = socket.gethostname()
+    host = socket.gethostname() + _ray_node()
     t0 = time.perf_counter()
     if job.token is not None:
         token = folder.parent / TOKEN_FILE
@@ -228,6 +229,16 @@ def run_job(job: SeedJob) -> SeedResult:
     return SeedResult.from_folder(
         job.seed, folder, "finished", resumed=resumed, wall_s=wall, host=host
     )
+
+
+def _ray_node() -> str:
+    """`` (Ray node <id>)`` inside a Ray task, else ''."""
+    import sys
+
+    ray = sys.modules.get("ray")
+    if ray is None or not ray.is_initialized():
+        return ""
+    return f" (Ray node {ray.get_runtime_context().get_node_id()[:8]})"
 
 
 RunFn = Callable[[SeedJob], SeedResult]
