@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 from gymnasium import spaces
@@ -126,3 +128,147 @@ def test_sac_n_steps_config_trains_on_n_step_targets() -> None:
     env.close()
     with pytest.raises(Exception, match="n_steps"):
         tr.build_config("sac", {"sac": {"n_steps": 0}}, "config")
+
+
+# -- FrameReplayBuffer -------------------------------------------------------------------------
+
+FRAME_N = 12  # costmap side of the synthetic frames
+
+
+def _frame_spaces() -> tuple[spaces.Dict, spaces.Box]:
+    obs = spaces.Dict(
+        {
+            "costmap": spaces.Box(0, 255, (3, FRAME_N, FRAME_N), np.uint8),
+            "goal": spaces.Box(-10.0, 10.0, (9,), np.float32),
+        }
+    )
+    return obs, spaces.Box(-1.0, 1.0, (3,), np.float32)
+
+
+def _fill(buffers: list, n_envs: int, steps: int, seed: int, max_len: int = 6) -> None:
+    """Path-style frame stacks (FrameStack, as the environments build them) of ``n_envs``
+    envs with episodes of random length, added to every buffer (SB3's add arguments; the
+    last transition of an episode has done, a time-out now and then)."""
+    from navkit.learned.env_base import FrameStack
+
+    rng = np.random.default_rng(seed)
+    stacks = [FrameStack(FRAME_N, 3) for _ in range(n_envs)]
+    left = [0] * n_envs
+
+    def frame() -> tuple[np.ndarray, np.ndarray]:
+        return (
+            rng.integers(0, 256, (FRAME_N, FRAME_N), dtype=np.uint8),
+            rng.normal(size=3).astype(np.float32),
+        )
+
+    for _ in range(steps):
+        obs, nxt, done, infos = [], [], [], []
+        for e in range(n_envs):
+            if left[e] == 0:
+                stacks[e].reset(*frame())
+                left[e] = int(rng.integers(1, max_len + 1))
+            obs.append(stacks[e].observation())
+            stacks[e].push(*frame())
+            nxt.append(stacks[e].observation())
+            left[e] -= 1
+            done.append(left[e] == 0)
+            infos.append({"TimeLimit.truncated": bool(left[e] == 0 and rng.uniform() < 0.3)})
+        o = {k: np.stack([x[k] for x in obs]) for k in obs[0]}
+        n = {k: np.stack([x[k] for x in nxt]) for k in nxt[0]}
+        act = rng.uniform(-1, 1, (n_envs, 3)).astype(np.float32)
+        rew = rng.normal(size=n_envs).astype(np.float32)
+        for b in buffers:
+            b.add(
+                {k: v.copy() for k, v in o.items()},
+                {k: v.copy() for k, v in n.items()},
+                act,
+                rew,
+                np.array(done),
+                infos,
+            )
+
+
+def _same_samples(a: Any, b: Any) -> None:
+    for k in a.observations:
+        assert np.array_equal(a.observations[k].numpy(), b.observations[k].numpy()), k
+        assert np.array_equal(a.next_observations[k].numpy(), b.next_observations[k].numpy()), k
+    for f in ("actions", "rewards", "dones"):
+        assert np.array_equal(getattr(a, f).numpy(), getattr(b, f).numpy()), f
+
+
+@pytest.mark.parametrize("n_envs", [1, 3])
+def test_frame_buffer_samples_equal_the_plain_buffer(n_envs: int) -> None:
+    """A fixed fill (wrapped around once): the same batches as SB3's DictReplayBuffer of full
+    stacks, drawn from the same seed, with about one stored frame per transition."""
+    from navkit.learned.replay import FrameReplayBuffer
+    from stable_baselines3.common.buffers import DictReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    size = 50
+    plain = DictReplayBuffer(size, obs_space, act_space, device="cpu", n_envs=n_envs)
+    shared = FrameReplayBuffer(
+        size, obs_space, act_space, device="cpu", n_envs=n_envs, frame_ratio=2.0
+    )
+    _fill([plain, shared], n_envs, 80, seed=4)
+    assert shared.full and shared.pos == plain.pos
+    for s in range(5):
+        np.random.seed(s)  # noqa: NPY002 - SB3 samples with numpy's global RNG
+        a = plain.sample(32)
+        np.random.seed(s)  # noqa: NPY002
+        b = shared.sample(32)
+        _same_samples(a, b)
+    # episodes of 1..6 transitions: (L + 1) / L frames each, 1.4 on average; never 3 or 6
+    per_transition = shared.frames_written / (80 * n_envs)
+    assert 1.0 < per_transition < 1.7
+
+
+def test_frame_buffer_never_samples_a_transition_that_lost_a_frame() -> None:
+    """With fewer frames kept than the transitions need, every sampled transition is still
+    one that was added, whole (matched by its unique action)."""
+    from navkit.learned.replay import FrameReplayBuffer
+    from stable_baselines3.common.buffers import DictReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    plain = DictReplayBuffer(300, obs_space, act_space, device="cpu", n_envs=2)
+    shared = FrameReplayBuffer(40, obs_space, act_space, device="cpu", n_envs=2, frame_ratio=1.0)
+    _fill([plain, shared], 2, 100, seed=7, max_len=2)
+    assert shared.frames_written > shared.frame_capacity + 40  # frames were overwritten
+    whole = {
+        plain.actions[t, e].tobytes(): (
+            plain.observations["costmap"][t, e],
+            plain.next_observations["costmap"][t, e],
+        )
+        for t in range(plain.pos)
+        for e in range(2)
+    }
+    np.random.seed(0)  # noqa: NPY002
+    s = shared.sample(256)
+    for i in range(256):
+        cm, ncm = whole[s.actions[i].numpy().tobytes()]
+        assert np.array_equal(s.observations["costmap"][i].numpy(), cm)
+        assert np.array_equal(s.next_observations["costmap"][i].numpy(), ncm)
+
+
+def test_frame_buffer_flat_keeps_only_the_marked_transitions() -> None:
+    """``flat``: slots whose info says ``transition: False`` are not stored; the others are
+    stored one after the other."""
+    from navkit.learned.replay import FrameReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    buf = FrameReplayBuffer(10, obs_space, act_space, device="cpu", n_envs=3, flat=True)
+    cm = np.zeros((3, 3, FRAME_N, FRAME_N), np.uint8)
+    goal = np.zeros((3, 9), np.float32)
+    act = np.arange(9, dtype=np.float32).reshape(3, 3) / 10
+    infos = [{"transition": False}, {}, {"transition": True}]
+    buf.add(
+        {"costmap": cm, "goal": goal},
+        {"costmap": cm + 1, "goal": goal},
+        act,
+        np.array([1.0, 2.0, 3.0]),
+        np.zeros(3),
+        infos,
+    )
+    assert buf.pos == 2 and buf.cols == 1
+    assert buf.rewards[:2, 0].tolist() == [2.0, 3.0]
+    assert np.allclose(buf.actions[1, 0], act[2])
+    assert buf.frames_written == 4  # per stored transition: its zero frame and its one frame
