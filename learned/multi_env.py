@@ -56,6 +56,7 @@ from navkit.learned.env_base import RESET_OPTIONS, Decision, LearningEnv, SceneC
 from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 from navkit.learned.velocity_env import VelocityEnv, VelocityEnvConfig
 from pettingzoo import ParallelEnv
+from stable_baselines3.common.vec_env import VecEnv
 
 from navkit.config import ConfigError
 from navkit.scenarios import Scenario, make_scenario
@@ -244,3 +245,138 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
 def parallel_env(**kwargs: Any) -> MultiRobotEnv:
     """PettingZoo's constructor convention: ``parallel_env(action=..., families=...)``."""
     return MultiRobotEnv(**kwargs)
+
+
+@functools.cache
+def robot_count(family: str) -> int:
+    """Robots in a scene of ``family`` (the same for every seed of a family)."""
+    return len(make_scenario(family, 0).robots)
+
+
+class SelfPlayVecEnv(VecEnv):
+    """Self-play for an SB3 learner: every robot of ``n_scenes`` multi-robot environments is
+    driven by the policy being trained, and every robot's transitions feed the learner.
+
+    Each scene has ``slots`` env slots (the most robots of any family it samples: 8 with
+    ``agents8``), so the learner's one batched policy forward per step covers every robot of
+    every scene. A slot stands for robot ``j`` of its scene while that robot runs; its
+    observation is the one of the robot's current decision (a path robot that is driving its
+    path shows the observation it decided on, and its action of this step is not used), and
+    ``info["transition"]`` is True only at the step the robot's decision ends: then reward,
+    done and ``terminal_observation`` are those of the decision and ``info["decision_action"]``
+    the action it was made with (the slot's action of this step is unused). A slot whose
+    robot has ended, or that the scene has no robot for, reports ``transition: False``. A
+    replay buffer of ``flat`` layout (:class:`navkit.learned.replay.FrameReplayBuffer`)
+    stores exactly the transitions, with their own actions; the trainer counts env steps as
+    transitions. A scene starts its next episode when all its robots have ended, so every
+    slot's episode of a scene begins together. With one-robot scenes only (``slots`` 1) this
+    is SB3's ``DummyVecEnv`` over the single-robot environment, step for step.
+    """
+
+    def __init__(self, envs: list[MultiRobotEnv], slots: int) -> None:
+        self.envs = envs
+        self.slots = slots
+        first = envs[0]
+        super().__init__(
+            len(envs) * slots,
+            first.observation_space("robot_0"),
+            first.action_space("robot_0"),
+        )
+        self._actions: np.ndarray = np.zeros((self.num_envs, *(self.action_space.shape or ())))
+        self._obs: list[dict[str, np.ndarray]] = [{} for _ in range(self.num_envs)]
+        self._decided: list[np.ndarray | None] = [None] * self.num_envs
+        self._blank = {k: np.zeros(s.shape, s.dtype) for k, s in self._obs_spaces().items()}
+
+    def _obs_spaces(self) -> dict[str, Any]:
+        space = self.observation_space
+        assert isinstance(space, gym.spaces.Dict)
+        return dict(space.spaces)
+
+    def _stack(self) -> dict[str, np.ndarray]:
+        return {k: np.stack([o[k] for o in self._obs]) for k in self._blank}
+
+    def _reset_scene(self, e: int, seed: int | None) -> None:
+        env = self.envs[e]
+        obs, _ = env.reset(seed=seed)
+        if len(env.possible_agents) > self.slots:
+            raise ConfigError(
+                f"self-play: a scene of {len(env.possible_agents)} robots, more than the "
+                f"{self.slots} slots of the stage families"
+            )
+        for j in range(self.slots):
+            k = e * self.slots + j
+            self._obs[k] = obs.get(agent_name(j), self._blank)
+            self._decided[k] = None
+
+    def reset(self) -> dict[str, np.ndarray]:
+        for e in range(len(self.envs)):
+            self._reset_scene(e, self._seeds[e * self.slots])
+        self._reset_seeds()
+        self._reset_options()
+        return self._stack()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> Any:
+        n = self.num_envs
+        rews = np.zeros(n, dtype=np.float32)
+        dones = np.zeros(n, dtype=bool)
+        infos: list[dict[str, Any]] = [{"transition": False} for _ in range(n)]
+        for e, env in enumerate(self.envs):
+            base = e * self.slots
+            acts: dict[str, np.ndarray] = {}
+            for a in env.agents:
+                k = base + int(a.rsplit("_", 1)[1])
+                acts[a] = self._actions[k]
+                if self._decided[k] is None:
+                    self._decided[k] = np.array(self._actions[k])
+            obs, rew, term, trunc, info = env.step(acts)
+            for a, o in obs.items():
+                k = base + int(a.rsplit("_", 1)[1])
+                ended = term[a] or trunc[a]
+                if not (info[a]["deciding"] or ended):
+                    continue
+                rews[k] = rew[a]
+                dones[k] = ended
+                infos[k] = {
+                    **info[a],
+                    "transition": True,
+                    "decision_action": self._decided[k],
+                    "TimeLimit.truncated": trunc[a] and not term[a],
+                }
+                self._decided[k] = None
+                if ended:
+                    infos[k]["terminal_observation"] = o
+                    self._obs[k] = self._blank
+                else:
+                    self._obs[k] = o
+            if not env.agents:
+                self._reset_scene(e, None)
+        return self._stack(), rews, dones, infos
+
+    def close(self) -> None:
+        for env in self.envs:
+            env.close()
+
+    def _scenes(self, indices: Any) -> list[MultiRobotEnv]:
+        idx = range(self.num_envs) if indices is None else indices
+        idx = [idx] if isinstance(idx, int) else idx
+        return [self.envs[k // self.slots] for k in idx]
+
+    def get_attr(self, attr_name: str, indices: Any = None) -> list[Any]:
+        return [getattr(env, attr_name) for env in self._scenes(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: Any = None) -> None:
+        for env in self._scenes(indices):
+            setattr(env, attr_name, value)
+
+    def env_method(
+        self, method_name: str, *args: Any, indices: Any = None, **kwargs: Any
+    ) -> list[Any]:
+        """Calls a scene's method once per scene (``set_stage`` of the curriculum)."""
+        scenes = list(dict.fromkeys(self._scenes(indices)))
+        return [getattr(env, method_name)(*args, **kwargs) for env in scenes]
+
+    def env_is_wrapped(self, wrapper_class: type, indices: Any = None) -> list[bool]:
+        return [False for _ in self._scenes(indices)]

@@ -79,6 +79,7 @@ from typing import Any, Literal
 import numpy as np
 import yaml
 from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage
+from navkit.learned.env_base import SceneConfig
 from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 from navkit.learned.velocity_env import VelocityEnv, VelocityEnvConfig
 
@@ -149,9 +150,20 @@ class RunConfig:
     """PPO/PSD: torch threads of the policy update (0: ``torch_threads``); the workers idle
     while PPO updates."""
     progress_bar: bool = True
+    peers: Literal["self_play", "straight"] = "self_play"
+    """The other robots of a multi-robot scene (``agents8``): ``self_play`` drives every
+    robot by the policy being trained and feeds every robot's transitions to the learner
+    (:class:`navkit.learned.multi_env.SelfPlayVecEnv`; SAC with one-step returns, the
+    ``n_envs`` scenes in this process); ``straight``: robot 0 is the learner's, the others
+    follow straight lines to their goals. Only used when a stage samples such a family."""
 
     def __post_init__(self) -> None:
         require(self.seed >= 0, "seed", "must be >= 0")
+        require(
+            self.peers in ("self_play", "straight"),
+            "peers",
+            f"unknown {self.peers!r}; known: ['self_play', 'straight']",
+        )
         require(self.total_env_steps >= 1, "total_env_steps", "must be >= 1")
         require(self.max_wall_time >= 0, "max_wall_time", "must be >= 0")
         for name in ("checkpoint_every", "eval_every"):
@@ -299,16 +311,27 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
             f"{where}: env.pedestrian_map: the pedestrian map is PSD's input "
             f"(must be {algo == 'psd'} for {algo})"
         )
-    # every family a run samples or evaluates must suit the environment
+    # every family a run samples or evaluates must suit the environment (self-play drives
+    # the scenes of several robots: any family)
+    self_play = run.peers == "self_play" and sac is not None
     for key, fams, weights in [
         ("run.eval_families", run.eval_families, ()),
         *((f"run.curriculum.{st.name}", st.families, st.weights) for st in run.curriculum),
     ]:
         try:
-            dataclasses.replace(env, families=tuple(fams), weights=tuple(weights))
+            if self_play and key != "run.eval_families":
+                SceneConfig(families=tuple(fams), weights=tuple(weights))
+            else:
+                dataclasses.replace(env, families=tuple(fams), weights=tuple(weights))
         except ConfigError as e:
             raise ConfigError(f"{where}: {key}: {e}") from None
-    return TrainConfig(algo, run, env, network, sac, ppo)
+    cfg = TrainConfig(algo, run, env, network, sac, ppo)
+    if sac is not None and sac.n_steps > 1 and self_play_slots(cfg):
+        raise ConfigError(
+            f"{where}: run.peers: self_play stores each robot's decisions one after the "
+            f"other (one-step returns); sac.n_steps is {sac.n_steps} (set 1, or peers: straight)"
+        )
+    return cfg
 
 
 def config_path(spec: str | Path, algo: str) -> Path:
@@ -446,14 +469,46 @@ def _env_thunk(cfg: TrainConfig, env_config: Any, seed: int) -> Any:
     return thunk
 
 
+def stage_families(cfg: TrainConfig) -> tuple[str, ...]:
+    """Every family a run of ``cfg`` samples (its curriculum's stages, else ``env.families``)."""
+    stages = cfg.run.curriculum
+    fams = [f for s in stages for f in s.families] if stages else list(cfg.env.families)
+    return tuple(dict.fromkeys(fams))
+
+
+def self_play_slots(cfg: TrainConfig) -> int:
+    """Robots per scene a self-play run drives (0: no self-play: ``run.peers`` is
+    ``straight`` or no family of the run has several robots)."""
+    from navkit.learned.multi_env import robot_count
+
+    most = max(robot_count(f) for f in stage_families(cfg))
+    if cfg.run.peers != "self_play" or most <= 1:
+        return 0
+    return most
+
+
 def make_vec_env(cfg: TrainConfig, tracker: CurriculumTracker, start_steps: int) -> Any:
     """``run.n_envs`` environments on the tracker's stage; env ``i`` is seeded with
-    ``seed * 100_003 + 1_009 * i + start_steps`` (a resumed run draws other scenes)."""
+    ``seed * 100_003 + 1_009 * i + start_steps`` (a resumed run draws other scenes). With
+    self-play (:func:`self_play_slots`) the ``n_envs`` multi-robot scenes of a
+    :class:`navkit.learned.multi_env.SelfPlayVecEnv`, seeded the same way."""
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     st = tracker.stage
     ec = dataclasses.replace(cfg.env, families=st.families, weights=st.weights)
     r = cfg.run
+    slots = self_play_slots(cfg)
+    if slots:
+        from navkit.learned.multi_env import MultiRobotEnv, SelfPlayVecEnv
+
+        scenes = []
+        for i in range(r.n_envs):
+            env = MultiRobotEnv(
+                "path" if cfg.algo == "pathrl" else "velocity", cfg.env, st.families, st.weights
+            )
+            env.reset(seed=r.seed * 100_003 + 1_009 * i + start_steps)
+            scenes.append(env)
+        return SelfPlayVecEnv(scenes, slots)
     fns = [_env_thunk(cfg, ec, r.seed * 100_003 + 1_009 * i + start_steps) for i in range(r.n_envs)]
     if r.vec == "subproc" and r.n_envs > 1:
         return SubprocVecEnv(fns, start_method="fork")
@@ -485,10 +540,17 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
     else:
         assert cfg.sac is not None
         kw = policy_kwargs(n.features_dim, n.net_arch, cfg.sac.shared_encoder, n.channels)
-        if cfg.sac.n_steps > 1:
-            from navkit.learned.replay import DictNStepReplayBuffer
+        if cfg.sac.n_steps == 1:
+            from navkit.learned.replay import FrameReplayBuffer
 
             extra = {
+                "replay_buffer_class": FrameReplayBuffer,
+                "replay_buffer_kwargs": {"flat": self_play_slots(cfg) > 0},
+            }
+        else:
+            from navkit.learned.replay import DictNStepReplayBuffer
+
+            extra = {  # noqa: RUF100
                 "replay_buffer_class": DictNStepReplayBuffer,
                 "replay_buffer_kwargs": {"n_steps": cfg.sac.n_steps, "gamma": cfg.sac.gamma},
             }
@@ -901,6 +963,7 @@ def _make_callback(trainer: Trainer, progress: bool) -> Any:
     cfg, tracker, st = trainer.cfg, trainer.tracker, trainer.state
     run = cfg.run
     terms = PathRLEnv.reward_terms if cfg.algo == "pathrl" else VelocityEnv.reward_terms
+    self_play = self_play_slots(cfg) > 0
 
     class TrainCallback(BaseCallback):
         def _on_training_start(self) -> None:
@@ -935,7 +998,13 @@ def _make_callback(trainer: Trainer, progress: bool) -> Any:
 
         def _on_step(self) -> bool:
             infos = self.locals["infos"]
+            if self_play:  # env steps are the robots' transitions, not the slots
+                made = sum(bool(info.get("transition", True)) for info in infos)
+                self.model.num_timesteps += made - len(infos)
+                self.num_timesteps = self.model.num_timesteps
             for i, info in enumerate(infos):
+                if not info.get("transition", True):
+                    continue
                 s = self.sums[i]
                 for k in terms:
                     s[k] += float(info.get(k, 0.0))

@@ -17,4 +17,5 @@ chain:
         - {name: dynamic, families: [dyn4x4, ped6, agents8, static16], weights: [0.35, 0.25, 0.15, 0.25]}
 carry: checkpoint
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 109794

@@ -9,6 +9,7 @@ chain:
   - config: steering-relative-tuned
 carry: checkpoint
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 87312
   max_wall_time: 3000
   curriculum:

@@ -5,3 +5,5 @@
 base: second-difference
 env:
   speed: 0.2
+run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)

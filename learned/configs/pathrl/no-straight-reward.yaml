@@ -4,3 +4,5 @@
 base: second-difference
 env:
   use_straight: false
+run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)

@@ -7,6 +7,7 @@
 # (paths). The recipe every other PathRL config starts from (`base: second-difference`).
 #   navkit train pathrl --config second-difference
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   seed: 0
   total_env_steps: 74070
   checkpoint_every: 10000

@@ -5,3 +5,5 @@
 base: second-difference
 env:
   frames: sensor
+run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)

@@ -15,6 +15,7 @@ env:
 sac:
   learning_starts: 1000
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 90000
   max_wall_time: 3600
   eval_families: [static16, static24]

@@ -10,4 +10,5 @@ env:
   observe_steering: true
   path_extension: arc
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 110000

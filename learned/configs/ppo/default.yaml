@@ -13,6 +13,7 @@ chain:
   - {name: time-penalty-3, carry: checkpoint, env: {reward: {time: 3.0, stall: 0.0}}, run: {total_env_steps: 837636}}
 carry: checkpoint
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   seed: 0
   total_env_steps: 1164988
   max_wall_time: 4700

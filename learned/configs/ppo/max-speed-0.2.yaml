@@ -9,6 +9,7 @@ chain:
   - config: default
 carry: weights
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 3000000
   max_wall_time: 1500
   checkpoint_every: 100000

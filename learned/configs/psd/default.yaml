@@ -9,6 +9,7 @@ chain:
   - config: ppo/default
 carry: weights
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   seed: 0
   total_env_steps: 800000
   max_wall_time: 4800

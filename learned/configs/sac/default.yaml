@@ -5,6 +5,7 @@
 # gamma 0.99 and PPO's stall termination, curriculum static4 -> static16. 7,000 s.
 #   navkit train sac --config default
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   seed: 0
   total_env_steps: 4000000
   max_wall_time: 7000

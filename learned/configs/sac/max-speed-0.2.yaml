@@ -18,6 +18,7 @@ chain:
     sac: {buffer_size: 60000, batch_size: 128, learning_starts: 5000, n_steps: 1}
 carry: weights
 run:
+  peers: straight  # other robots of a scene follow straight lines (how this model was made)
   total_env_steps: 3000000
   max_wall_time: 1500
   checkpoint_every: 100000
