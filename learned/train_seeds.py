@@ -294,12 +294,16 @@ def plan_jobs(
     return jobs, done
 
 
-def write_summary(out: Path, algo: str, config: str | None, results: Sequence[SeedResult]) -> Path:
-    """``out/seeds.json``: one record per seed, in seed order (written via a temp file)."""
+def write_summary(
+    out: Path, algo: str, config: str | None, results: Sequence[SeedResult], wall_s: float
+) -> Path:
+    """``out/seeds.json``: the command's wall time so far [s] and one record per seed, in
+    seed order (written via a temp file)."""
     path = out / SEEDS_FILE
     data = {
         "algo": algo,
         "config": config,
+        "wall_s": round(wall_s, 1),
         "seeds": [dataclasses.asdict(r) for r in sorted(results, key=lambda r: r.seed)],
     }
     tmp = path.with_suffix(".json.tmp")
@@ -308,8 +312,8 @@ def write_summary(out: Path, algo: str, config: str | None, results: Sequence[Se
     return path
 
 
-def summary_table(results: Sequence[SeedResult]) -> str:
-    """The summary printed at the end: one line per seed."""
+def summary_table(results: Sequence[SeedResult], wall_s: float) -> str:
+    """The summary printed at the end: one line per seed, then the command's wall time."""
     lines = [f"{'seed':>6}  {'status':<9} {'wall [s]':>9} {'env steps':>10} {'train [s]':>10}"]
     for r in sorted(results, key=lambda r: r.seed):
         status = r.status + ("*" if r.resumed else "")
@@ -319,8 +323,8 @@ def summary_table(results: Sequence[SeedResult]) -> str:
         lines.append(line + (f"  {r.error}" if r.error else ""))
     n_ok = sum(r.status != "failed" for r in results)
     lines.append(
-        f"{n_ok}/{len(results)} seeds finished (* resumed from a checkpoint; wall: this "
-        "command; train: the model's whole training)"
+        f"{n_ok}/{len(results)} seeds finished in {wall_s:.1f} s (* resumed from a "
+        "checkpoint; wall: this command; train: the model's whole training)"
     )
     return "\n".join(lines)
 
@@ -352,6 +356,7 @@ def run_seeds(
         raise ConfigError(f"{flag}: only used with --executor ray")
     if num_cpus is not None and num_cpus < 1:
         raise ConfigError(f"--num-cpus: must be >= 1, got {num_cpus}")
+    t0 = time.perf_counter()
     jobs, results = plan_jobs(
         algo,
         config,
@@ -372,7 +377,7 @@ def run_seeds(
 
     def record(res: SeedResult) -> None:
         results.append(res)
-        write_summary(root, algo, config, results)
+        write_summary(root, algo, config, results, time.perf_counter() - t0)
         tail = f": {res.error}" if res.error else f" -> {res.folder}/final"
         print(f"seed {res.seed}: {res.status} in {res.wall_s:.1f} s{tail}", flush=True)
 
@@ -390,8 +395,9 @@ def run_seeds(
     finally:
         if ray is not None and owns:
             ray.shutdown()
-    write_summary(root, algo, config, results)
-    print(summary_table(results), flush=True)
+    wall = time.perf_counter() - t0
+    write_summary(root, algo, config, results, wall)
+    print(summary_table(results, wall), flush=True)
     return sorted(results, key=lambda r: r.seed)
 
 

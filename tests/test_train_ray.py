@@ -122,7 +122,7 @@ def test_quick_seeds_as_ray_tasks(algo: str, ray_cluster: Any, tmp_path: Path, c
     argv += ["--executor", "ray", "--num-cpus", "1"]
     assert main(argv) == 0
     stdout = capsys.readouterr().out
-    assert "seed 0: submitted (1 CPUs)" in stdout and "2/2 seeds finished" in stdout
+    assert "seed 0: submitted (1 CPUs)" in stdout and "2/2 seeds finished in" in stdout
     metas = [json.loads((out / f"seed{k}/final/metadata.json").read_text()) for k in (0, 1)]
     assert [m["seed"] for m in metas] == [0, 1]
     assert (

@@ -154,7 +154,7 @@ class TestCommandLine:
             (0, "finished", 600),
             (2, "finished", 602),
         ]
-        assert "2/2 seeds finished" in stdout
+        assert "2/2 seeds finished in" in stdout
 
 
 class TestSkipAndResume:
@@ -206,7 +206,7 @@ class TestSkipAndResume:
         }
         assert [summary[k]["status"] for k in (0, 1, 2)] == ["finished", "failed", "finished"]
         assert summary[1]["error"] == "ConfigError: seed 1 cannot train"
-        assert "2/3 seeds finished" in stdout
+        assert "2/3 seeds finished in" in stdout
 
     def test_a_task_that_does_not_see_the_drivers_folder_fails_saying_so(
         self, tmp_path: Path, monkeypatch: Any
