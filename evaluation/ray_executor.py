@@ -70,6 +70,7 @@ from navkit.evaluation.harness import (
 from navkit.evaluation.store import ERROR_OUTCOME, EpisodeResult, RobotResult, RunKey
 
 from navkit.config import ConfigError, NavkitError
+from navkit.ray_local import init_local_ray
 
 EXECUTORS = ("local", "ray")
 """Values of ``--executor``."""
@@ -358,9 +359,7 @@ class RayExecutor:
             return False
         kwargs: dict[str, Any] = {"logging_level": logging.WARNING, **self.init_kwargs}
         if self.address is None:
-            kwargs.setdefault("num_cpus", max(1, workers))
-            kwargs.setdefault("include_dashboard", False)
-            ray.init(**kwargs)
+            init_local_ray(kwargs.pop("num_cpus", max(1, workers)), **kwargs)
             return True
         check_reachable(self.address)
         try:

@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from navkit.config import ConfigError, NavkitError
+from navkit.ray_local import init_local_ray
 
 SEEDS_FILE = "seeds.json"
 """The summary of a ``--seeds`` command, in ``--out``."""
@@ -443,8 +444,7 @@ def _connect(address: str | None, cpus: int, ray_init: dict[str, Any] | None) ->
         kwargs: dict[str, Any] = {"logging_level": logging.WARNING, **(ray_init or {})}
         addr = address or "auto"
         if addr == LOCAL_ADDRESS:
-            kwargs.setdefault("include_dashboard", False)
-            ray.init(num_cpus=max(cpus, os.cpu_count() or 1), **kwargs)
+            init_local_ray(max(cpus, os.cpu_count() or 1), **kwargs)
         else:
             check_reachable(addr)
             try:
