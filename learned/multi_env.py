@@ -258,8 +258,9 @@ class SelfPlayVecEnv(VecEnv):
     driven by the policy being trained, and every robot's transitions feed the learner.
 
     Each scene has ``slots`` env slots (the most robots of any family it samples: 8 with
-    ``agents8``), so the learner's one batched policy forward per step covers every robot of
-    every scene. A slot stands for robot ``j`` of its scene while that robot runs; its
+    ``agents8``); ``deciding`` marks the slots whose robot decides at the next step, and
+    :class:`navkit.learned.sac.SharedEncoderSAC` runs one batched policy forward over those
+    slots only. A slot stands for robot ``j`` of its scene while that robot runs; its
     observation is the one of the robot's current decision (a path robot that is driving its
     path shows the observation it decided on, and its action of this step is not used), and
     ``info["transition"]`` is True only at the step the robot's decision ends: then reward,
@@ -286,6 +287,8 @@ class SelfPlayVecEnv(VecEnv):
         self._obs: list[dict[str, np.ndarray]] = [{} for _ in range(self.num_envs)]
         self._decided: list[np.ndarray | None] = [None] * self.num_envs
         self._blank = {k: np.zeros(s.shape, s.dtype) for k, s in self._obs_spaces().items()}
+        self.deciding = np.zeros(self.num_envs, dtype=bool)
+        """Slots whose robot decides at the next step (the others' actions are not used)."""
 
     def _obs_spaces(self) -> dict[str, Any]:
         space = self.observation_space
@@ -307,6 +310,7 @@ class SelfPlayVecEnv(VecEnv):
             k = e * self.slots + j
             self._obs[k] = obs.get(agent_name(j), self._blank)
             self._decided[k] = None
+            self.deciding[k] = agent_name(j) in obs
 
     def reset(self) -> dict[str, np.ndarray]:
         for e in range(len(self.envs)):
@@ -335,6 +339,7 @@ class SelfPlayVecEnv(VecEnv):
             for a, o in obs.items():
                 k = base + int(a.rsplit("_", 1)[1])
                 ended = term[a] or trunc[a]
+                self.deciding[k] = info[a]["deciding"]
                 if not (info[a]["deciding"] or ended):
                     continue
                 rews[k] = rew[a]

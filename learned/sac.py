@@ -23,6 +23,12 @@ buffer, entropy tuning, logging, save/load) and replaces only :meth:`train`:
 
 The actor loss uses the critic heads after the critic update on the pre-update features, a
 difference of one optimiser step from SB3's order.
+
+Self-play (:class:`navkit.learned.multi_env.SelfPlayVecEnv`): an env that says which of its
+slots decide at the next step (its ``deciding`` mask) gets one batched policy forward over
+those slots only; the other slots' actions are zeros the env does not use. A slot is one
+robot, and in PathRL only the robots whose path ended decide, so this saves the forward of
+every robot that is still driving its path (the CNN forward grows with the batch on a CPU).
 """
 
 from __future__ import annotations
@@ -42,6 +48,22 @@ class SharedEncoderSAC(SAC):
     mirror_augment: bool = False
     """Left-right mirror augmentation of PathRL batches (see :func:`mirror_batch`); only for
     the PathRL observation layout. Set on the instance after construction."""
+
+    def _sample_action(
+        self, learning_starts: int, action_noise: Any = None, n_envs: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
+        mask = getattr(self.env, "deciding", None)
+        warmup = self.num_timesteps < learning_starts
+        if mask is None or warmup or action_noise is not None or self.use_sde:
+            return super()._sample_action(learning_starts, action_noise, n_envs)
+        idx = np.flatnonzero(mask)
+        assert isinstance(self._last_obs, dict) and self.action_space.shape is not None
+        unscaled = np.zeros((n_envs, *self.action_space.shape), dtype=np.float32)
+        if len(idx):  # one batched forward for the robots that decide
+            act, _ = self.predict({k: v[idx] for k, v in self._last_obs.items()})
+            unscaled[idx] = act
+        scaled = self.policy.scale_action(unscaled)
+        return self.policy.unscale_action(scaled), scaled
 
     def _setup_model(self) -> None:
         super()._setup_model()

@@ -1,0 +1,122 @@
+"""Self-play (``make bench``): the multi-robot environment's cost per robot-step, and the
+learner's throughput in robot-transitions per second with 8 robots against 1 robot.
+
+1. ``MultiRobotEnv`` on agents8 with random actions, both action kinds: wall time of one
+   ``step`` divided by the robot decisions that ended in it (path: an option each; velocity:
+   one control step each), median and p95 over steps.
+2. Throughput, same learner (``pathrl/default``'s SAC, shared encoder, batch 256, one
+   gradient step per vectorised step, updates running): agents8 with ``run.peers:
+   straight`` (robot 0 learns, 7 peers on straight lines: 1 transition per step) against
+   ``self_play`` (every robot's decisions are transitions; one batched policy forward per
+   step). Reported: robot-transitions per second over windows of 50 transitions, median
+   and p95 of the window rates, and the ratio of the medians (issue target >= 4x); once
+   with the learner updating, once with the policy acting only (the collection side: the
+   environments and the batched forward).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import time
+from typing import Any, Literal
+
+import numpy as np
+from navkit.learned.curriculum import CurriculumTracker
+from navkit.learned.multi_env import MultiRobotEnv
+from navkit.learned.trainer import build_model, load_plan, make_vec_env, self_play_slots
+
+
+def _stats(a: np.ndarray, name: str) -> str:
+    return (
+        f"median {np.median(a):8.2f} {name}  p95 {np.percentile(a, 95):8.2f} {name}  (n={len(a)})"
+    )
+
+
+def env_cost(kind: Literal["path", "velocity"], steps: int) -> np.ndarray:
+    """Seconds per robot decision of each step of MultiRobotEnv (ms)."""
+    env = MultiRobotEnv(kind)
+    rng = np.random.default_rng(0)
+    env.reset(seed=0)
+    out: list[float] = []
+    while len(out) < steps:
+        if not env.agents:
+            env.reset()
+        acts = {a: rng.uniform(-1, 1, env.action_space(a).shape) for a in env.agents}
+        t0 = time.perf_counter()
+        _, _, term, trunc, info = env.step(acts)
+        dt = time.perf_counter() - t0
+        made = sum(bool(info[a]["deciding"] or term[a] or trunc[a]) for a in info)
+        out.append(dt * 1e3 / max(made, 1))
+    return np.array(out)
+
+
+def throughput(peers: str, transitions: int, warmup: int, updates: bool) -> np.ndarray:
+    """Robot-transitions per second, windows of 50; with ``updates`` the learner trains
+    (``pathrl/default``'s one gradient step per vectorised step), else the policy only acts
+    (one batched forward per step, no gradient steps)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    cfg = load_plan("default", "pathrl")[-1].config
+    run = dataclasses.replace(cfg.run, peers=peers, n_envs=1, vec="dummy", curriculum=(), seed=0)  # type: ignore[arg-type]
+    env = dataclasses.replace(cfg.env, families=("agents8",), weights=())
+    assert cfg.sac is not None
+    sac = dataclasses.replace(
+        cfg.sac,
+        learning_starts=warmup if updates else 0,
+        gradient_steps=cfg.sac.gradient_steps if updates else 0,
+        buffer_size=20_000,
+    )
+    cfg = dataclasses.replace(cfg, run=run, env=env, sac=sac)
+    slots = self_play_slots(cfg)
+    assert (slots == 8) == (peers == "self_play")
+    venv = make_vec_env(cfg, CurriculumTracker(cfg.curriculum), 0)
+    model = build_model(cfg, venv)
+    rates: list[float] = []
+
+    class Count(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.made = 0
+            self.mark: tuple[float, int] | None = None
+
+        def _on_step(self) -> bool:
+            infos: list[dict[str, Any]] = self.locals["infos"]
+            self.made += sum(bool(i.get("transition", True)) for i in infos)
+            if self.made < warmup:
+                return True
+            now = time.perf_counter()
+            if self.mark is None:
+                self.mark = (now, self.made)
+            elif self.made - self.mark[1] >= 50:
+                rates.append((self.made - self.mark[1]) / (now - self.mark[0]))
+                self.mark = (now, self.made)
+            return self.made < warmup + transitions
+
+    model.learn(10**9, callback=Count(), log_interval=10**9)
+    venv.close()
+    return np.array(rates)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--env-steps", type=int, default=300)
+    ap.add_argument("--transitions", type=int, default=400, help="measured, per setting")
+    ap.add_argument("--warmup", type=int, default=300, help="transitions before measuring")
+    args = ap.parse_args()
+    for kind in ("path", "velocity"):
+        print(
+            f"MultiRobotEnv {kind:8s} agents8  {_stats(env_cost(kind, args.env_steps), 'ms')}"
+            " per robot decision"
+        )
+    for updates in (True, False):
+        what = "learner updating" if updates else "policy acting only (no gradient steps)"
+        one = throughput("straight", args.transitions, args.warmup, updates)
+        eight = throughput("self_play", args.transitions * 4, args.warmup, updates)
+        print(f"throughput, {what}")
+        print(f"  1 robot  (straight peers) {_stats(one, 'tr/s')}")
+        print(f"  8 robots (self-play)      {_stats(eight, 'tr/s')}")
+        print(f"  ratio of medians {np.median(eight) / np.median(one):.2f}x (target >= 4x)")
+
+
+if __name__ == "__main__":
+    main()
