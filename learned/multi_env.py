@@ -82,6 +82,9 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
     :param families: scenario families sampled at reset (default ``("agents8",)``).
     :param weights: their sampling weights (empty: uniform).
     :param sensor: the sensor of every robot.
+    :param flat_observation: each observation as one float32 vector (the costmap's cells
+        in C order, then the goal vector) in a ``Box`` space, for libraries that take
+        ``Box`` observations only (SuperSuit's vector-env conversion); the same values.
     """
 
     metadata: dict[str, Any] = {"name": ENV_NAME, "render_modes": []}  # noqa: RUF012 - API
@@ -93,6 +96,7 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         families: tuple[str, ...] | list[str] = ("agents8",),
         weights: tuple[float, ...] | list[float] = (),
         sensor: SensorConfig | None = None,
+        flat_observation: bool = False,
     ) -> None:
         if action not in ACTION_KINDS:
             raise ConfigError(f"action: unknown {action!r}; known: {list(ACTION_KINDS)}")
@@ -105,6 +109,16 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         inner.drive_all_robots()
         inner.set_stage(families, weights)
         self.env = inner
+        self.flat_observation = flat_observation
+        space = inner.observation_space
+        assert isinstance(space, gym.spaces.Dict)
+        self._obs_space: gym.spaces.Space[Any] = space
+        if flat_observation:
+            parts = [space.spaces["costmap"], space.spaces["goal"]]
+            boxes = [b for b in parts if isinstance(b, gym.spaces.Box)]
+            low = np.concatenate([b.low.ravel() for b in boxes])
+            high = np.concatenate([b.high.ravel() for b in boxes])
+            self._obs_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32))
         self.render_mode = None
         self._decisions: dict[int, Decision] = {}
         self._deciding: set[int] = set()
@@ -115,7 +129,7 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
     # -- spaces --------------------------------------------------------------------------
     @functools.cache  # noqa: B019 - one space object per env, as the API requires
     def observation_space(self, agent: str) -> gym.spaces.Space[Any]:
-        return self.env.observation_space
+        return self._obs_space
 
     @functools.cache  # noqa: B019
     def action_space(self, agent: str) -> gym.spaces.Space[Any]:
@@ -152,7 +166,7 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         self.agents = list(self.possible_agents)
         self._decisions = {}
         self._deciding = set(range(n))
-        obs = {agent_name(i): self.env._observe(i) for i in range(n)}
+        obs = {agent_name(i): self._observe(i) for i in range(n)}
         infos = {agent_name(i): {**info, "deciding": True} for i in range(n)}
         return obs, infos
 
@@ -180,7 +194,7 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         obs, rew, term, trunc, infos = {}, {}, {}, {}, {}
         for a in live:
             i = int(a.rsplit("_", 1)[1])
-            obs[a] = env._observe(i)
+            obs[a] = self._observe(i)
             if i in ended:
                 rew[a], term[a], trunc[a], infos[a] = ended[i]
                 infos[a]["deciding"] = not (term[a] or trunc[a])
@@ -196,6 +210,12 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         self.env.close()
 
     # -- internals -----------------------------------------------------------------------
+    def _observe(self, i: int) -> Any:
+        obs = self.env._observe(i)
+        if not self.flat_observation:
+            return obs
+        return np.concatenate([obs["costmap"].ravel(), obs["goal"]]).astype(np.float32)
+
     def _check(self, actions: Mapping[str, Any]) -> None:
         present = set(self.agents)
         unknown = sorted(set(actions) - present)

@@ -162,3 +162,32 @@ def test_a_given_scenario_sets_the_agents() -> None:
     obs, info = env.reset(seed=0, options={"scenario": make_scenario("agents8", 3)})
     assert env.agents == env.possible_agents == [agent_name(i) for i in range(8)]
     assert set(obs) == set(env.agents) and info["robot_7"]["scenario"].startswith("agents8")
+
+
+def test_flat_observation_is_the_same_values_in_a_box() -> None:
+    flat = MultiRobotEnv("velocity", flat_observation=True)
+    plain = MultiRobotEnv("velocity")
+    fo, _ = flat.reset(seed=4)
+    po, _ = plain.reset(seed=4)
+    space = flat.observation_space("robot_0")
+    for a in po:
+        want = np.concatenate([po[a]["costmap"].ravel(), po[a]["goal"]])
+        assert np.array_equal(fo[a], want.astype(np.float32)) and space.contains(fo[a])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        parallel_api_test(flat, num_cycles=50)
+
+
+@pytest.mark.slow
+def test_docs_example_trains_through_supersuit() -> None:
+    """docs/training.md's example: SB3 PPO on the ParallelEnv through SuperSuit."""
+    ss = pytest.importorskip("supersuit")
+    from stable_baselines3 import PPO
+
+    env = MultiRobotEnv("velocity", families=("agents8",), flat_observation=True)
+    venv = ss.pettingzoo_env_to_vec_env_v1(ss.black_death_v3(env))
+    venv = ss.concat_vec_envs_v1(venv, 1, num_cpus=0, base_class="stable_baselines3")
+    assert venv.num_envs == 8
+    model = PPO("MlpPolicy", venv, n_steps=32, batch_size=64, n_epochs=1, device="cpu")
+    model.learn(256)
+    assert model.num_timesteps >= 256
