@@ -17,7 +17,7 @@ psd        ``navkit/Velocity-v0`` with the pedestrian map   PPO
     run:      seed, budget (total_env_steps, max_wall_time [s]), checkpoint_every and
               eval_every [env steps], eval_episodes, eval_families, log_every, curriculum
               (a list of stages, navkit.learned.curriculum.Stage), n_envs, vec,
-              torch_threads, update_threads, save_replay_buffer, progress_bar
+              torch_threads, update_threads, save_replay_buffer, progress_bar, peers
     env:      the environment's config (PathRLEnvConfig or VelocityEnvConfig)
     network:  the extractor and heads (features_dim, net_arch, channels)
     sac:      pathrl and sac only (SACConfig)
