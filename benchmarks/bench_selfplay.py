@@ -8,10 +8,13 @@ learner's throughput in robot-transitions per second with 8 robots against 1 rob
    gradient step per vectorised step, updates running): agents8 with ``run.peers:
    straight`` (robot 0 learns, 7 peers on straight lines: 1 transition per step) against
    ``self_play`` (every robot's decisions are transitions; one batched policy forward per
-   step). Reported: robot-transitions per second over windows of 50 transitions, median
-   and p95 of the window rates, and the ratio of the medians (issue target >= 4x); once
-   with the learner updating, once with the policy acting only (the collection side: the
-   environments and the batched forward).
+   step over the deciding robots); and the velocity action (``sac/default``'s learner with
+   one-step returns): one robot alone on static16 against agents8 self-play, where every
+   robot decides at every step. Reported: robot-transitions per second over windows of 50
+   transitions, median and p95 of the window rates, transitions per vectorised step, and
+   the ratio of the medians (issue target >= 4x); once with the learner updating, once
+   with the policy acting only (the collection side: the environments and the batched
+   forward).
 """
 
 from __future__ import annotations
@@ -22,7 +25,7 @@ import time
 from typing import Any, Literal
 
 import numpy as np
-from navkit.learned.curriculum import CurriculumTracker
+from navkit.learned.curriculum import CurriculumTracker, Stage
 from navkit.learned.multi_env import MultiRobotEnv
 from navkit.learned.trainer import build_model, load_plan, make_vec_env, self_play_slots
 
@@ -51,23 +54,35 @@ def env_cost(kind: Literal["path", "velocity"], steps: int) -> np.ndarray:
     return np.array(out)
 
 
-def throughput(peers: str, transitions: int, warmup: int, updates: bool) -> np.ndarray:
+def throughput(
+    peers: str, transitions: int, warmup: int, updates: bool, algo: str = "pathrl"
+) -> tuple[np.ndarray, float]:
     """Robot-transitions per second, windows of 50; with ``updates`` the learner trains
     (``pathrl/default``'s one gradient step per vectorised step), else the policy only acts
-    (one batched forward per step, no gradient steps)."""
+    (one batched forward per step, no gradient steps). ``algo="sac"``: the velocity action
+    (``sac/default``'s learner with one-step returns); ``peers="single"``: one robot alone
+    (static16). Returns the window rates and the mean transitions per vectorised step."""
     from stable_baselines3.common.callbacks import BaseCallback
 
-    cfg = load_plan("default", "pathrl")[-1].config
-    run = dataclasses.replace(cfg.run, peers=peers, n_envs=1, vec="dummy", curriculum=(), seed=0)  # type: ignore[arg-type]
-    env = dataclasses.replace(cfg.env, families=("agents8",), weights=())
+    cfg = load_plan("default", algo)[-1].config
+    fams = ("static16",) if peers == "single" else ("agents8",)
+    run = dataclasses.replace(
+        cfg.run,
+        peers="straight" if peers == "single" else peers,
+        n_envs=1,
+        vec="dummy",
+        seed=0,
+        curriculum=(Stage(name="s", families=fams),),
+    )
     assert cfg.sac is not None
     sac = dataclasses.replace(
         cfg.sac,
+        n_steps=1,
         learning_starts=warmup if updates else 0,
         gradient_steps=cfg.sac.gradient_steps if updates else 0,
         buffer_size=20_000,
     )
-    cfg = dataclasses.replace(cfg, run=run, env=env, sac=sac)
+    cfg = dataclasses.replace(cfg, run=run, sac=sac)
     slots = self_play_slots(cfg)
     assert (slots == 8) == (peers == "self_play")
     venv = make_vec_env(cfg, CurriculumTracker(cfg.curriculum), 0)
@@ -77,6 +92,7 @@ def throughput(peers: str, transitions: int, warmup: int, updates: bool) -> np.n
     class Count(BaseCallback):
         def _on_training_start(self) -> None:
             self.made = 0
+            self.steps = 0
             self.mark: tuple[float, int] | None = None
 
         def _on_step(self) -> bool:
@@ -84,6 +100,7 @@ def throughput(peers: str, transitions: int, warmup: int, updates: bool) -> np.n
             self.made += sum(bool(i.get("transition", True)) for i in infos)
             if self.made < warmup:
                 return True
+            self.steps += 1
             now = time.perf_counter()
             if self.mark is None:
                 self.mark = (now, self.made)
@@ -92,9 +109,10 @@ def throughput(peers: str, transitions: int, warmup: int, updates: bool) -> np.n
                 self.mark = (now, self.made)
             return self.made < warmup + transitions
 
-    model.learn(10**9, callback=Count(), log_interval=10**9)
+    count = Count()
+    model.learn(10**9, callback=count, log_interval=10**9)
     venv.close()
-    return np.array(rates)
+    return np.array(rates), (count.made - warmup) / max(count.steps, 1)
 
 
 def main() -> None:
@@ -108,14 +126,22 @@ def main() -> None:
             f"MultiRobotEnv {kind:8s} agents8  {_stats(env_cost(kind, args.env_steps), 'ms')}"
             " per robot decision"
         )
+    cases = [("pathrl", "straight", "1 robot  (agents8, straight peers)")]
+    cases += [("pathrl", "self_play", "8 robots (agents8, self-play)     ")]
+    cases += [("sac", "single", "1 robot  (static16, velocity)     ")]
+    cases += [("sac", "self_play", "8 robots (agents8, self-play)     ")]
     for updates in (True, False):
         what = "learner updating" if updates else "policy acting only (no gradient steps)"
-        one = throughput("straight", args.transitions, args.warmup, updates)
-        eight = throughput("self_play", args.transitions * 4, args.warmup, updates)
-        print(f"throughput, {what}")
-        print(f"  1 robot  (straight peers) {_stats(one, 'tr/s')}")
-        print(f"  8 robots (self-play)      {_stats(eight, 'tr/s')}")
-        print(f"  ratio of medians {np.median(eight) / np.median(one):.2f}x (target >= 4x)")
+        print(f"throughput [robot-transitions/s], {what}")
+        med: dict[tuple[str, str], float] = {}
+        for algo, peers, label in cases:
+            n = args.transitions * (4 if peers == "self_play" else 1)
+            rates, per_step = throughput(peers, n, args.warmup, updates, algo)
+            med[algo, peers] = float(np.median(rates))
+            print(f"  {algo:6s} {label} {_stats(rates, 'tr/s')}  {per_step:.2f} per step")
+        for algo, one in (("pathrl", "straight"), ("sac", "single")):
+            ratio = med[algo, "self_play"] / med[algo, one]
+            print(f"  {algo:6s} ratio of medians 8 robots / 1 robot {ratio:.2f}x (target >= 4x)")
 
 
 if __name__ == "__main__":

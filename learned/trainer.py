@@ -495,7 +495,6 @@ def make_vec_env(cfg: TrainConfig, tracker: CurriculumTracker, start_steps: int)
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     st = tracker.stage
-    ec = dataclasses.replace(cfg.env, families=st.families, weights=st.weights)
     r = cfg.run
     slots = self_play_slots(cfg)
     if slots:
@@ -509,6 +508,7 @@ def make_vec_env(cfg: TrainConfig, tracker: CurriculumTracker, start_steps: int)
             env.reset(seed=r.seed * 100_003 + 1_009 * i + start_steps)
             scenes.append(env)
         return SelfPlayVecEnv(scenes, slots)
+    ec = dataclasses.replace(cfg.env, families=st.families, weights=st.weights)
     fns = [_env_thunk(cfg, ec, r.seed * 100_003 + 1_009 * i + start_steps) for i in range(r.n_envs)]
     if r.vec == "subproc" and r.n_envs > 1:
         return SubprocVecEnv(fns, start_method="fork")
