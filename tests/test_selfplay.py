@@ -117,7 +117,8 @@ def test_shipped_configs_say_straight_peers(name: str) -> None:
 
 
 @pytest.mark.slow
-def test_self_play_training_stores_every_robots_transitions(tmp_path: Path) -> None:
+@pytest.mark.parametrize("algo", ["pathrl", "sac"])
+def test_self_play_training_stores_every_robots_transitions(algo: str, tmp_path: Path) -> None:
     import yaml
     from navkit.learned.trainer import train
 
@@ -130,6 +131,7 @@ def test_self_play_training_stores_every_robots_transitions(tmp_path: Path) -> N
                     "total_env_steps": 200,
                     "eval_every": 0,
                     "checkpoint_every": 0,
+                    "eval_families": ["static4"],
                     "n_envs": 1,
                     "peers": "self_play",  # quick's base, second-difference, says straight
                     "curriculum": [{"name": "m", "families": ["agents8"]}],
@@ -137,7 +139,7 @@ def test_self_play_training_stores_every_robots_transitions(tmp_path: Path) -> N
             }
         )
     )
-    final = train("pathrl", cfg, tmp_path / "out", progress=False, resume=False)
+    final = train(algo, cfg, tmp_path / "out", progress=False, resume=False)
     import json
 
     steps = json.loads((final / "metadata.json").read_text())["training"]["run_env_steps"]
