@@ -62,4 +62,7 @@ def test_gradient_steps_reuse_their_buffers_once_freed_memory_is_kept() -> None:
 
     batch_pages = 64 * 3 * 84 * 84 * 4 // 4096  # the float32 costmap batch: 1,323 pages
     assert faults_per_step("default") > batch_pages  # glibc maps and unmaps the batches
-    assert faults_per_step("keep") < batch_pages // 10  # the freed blocks are reused warm
+    # the freed blocks are reused warm: a few hundred faults at most are left (torch's thread
+    # pools and first-touch of new tensors vary between 0 and about 130 per step), against
+    # thousands per step with glibc's defaults
+    assert faults_per_step("keep") < batch_pages // 4
