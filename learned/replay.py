@@ -100,7 +100,8 @@ class FrameReplayBuffer(DictReplayBuffer):
     transition's next observation is the following transition's observation. Here every
     distinct frame (one channel of ``costmap``) is written once into a ring of frames, and a
     transition keeps the frame ids of its two stacks (plus its goal vectors, action, reward,
-    done): about one frame per transition, 7 KB instead of 42 KB.
+    done): about one frame per transition, 9 KB instead of 42 KB with the frame ring's
+    margin (``benchmarks/bench_replay.py``).
 
     Frames are matched, not assumed: a stack's channel reuses an id when it equals the
     channel before it in the same stack (the first frame of an episode fills the history),

@@ -191,7 +191,9 @@ class SACConfig:
 
     learning_rate: float = 3e-4
     buffer_size: int = 60_000
-    """Transitions kept; about 42 KB each with the Dict observation (obs and next_obs)."""
+    """Transitions kept: about 9 KB each with one-step returns (PathRL's 3 x 84 x 84 frames,
+    each stored once: :class:`navkit.learned.replay.FrameReplayBuffer`), 42 KB with
+    ``n_steps > 1`` (full stacks of obs and next_obs)."""
     batch_size: int = 256
     gamma: float = 0.99
     tau: float = 0.005
