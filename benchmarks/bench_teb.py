@@ -9,7 +9,7 @@ of the calls that solved, the share of calls that solved, and the episodes reach
 success that decides a setting is measured on 100 paired episodes with ``navkit compare``
 (docs/benchmarks.md); this script is the timing. Example::
 
-    .venv/bin/python benchmarks/bench_teb.py --settings teb,teb:tol=0.0001 --episodes 6
+    .venv/bin/python benchmarks/bench_teb.py --settings teb,teb:hold=0.3,tol=0.0001 --episodes 6
 """
 
 from __future__ import annotations
@@ -67,7 +67,9 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=6)
     ap.add_argument("--first-seed", type=int, default=0)
     args = ap.parse_args()
-    specs = [s for s in args.settings.split(",") if s]
+    from navkit.evaluation.compare_cli import split_planner_list
+
+    specs = split_planner_list(args.settings)  # "teb:a=1,b=2,teb" as navkit compare reads it
     for spec in specs:  # warm-up: the problem build, imports
         run_episode_timed(spec, args.family, args.first_seed)
     print(f"load average at start {os.getloadavg()}")

@@ -86,7 +86,11 @@ and agents (positions and velocities) within sensor range; the route planner rem
 every static obstacle seen. ``oracle=true`` gives it the whole map.
 
 Output. ``teb`` (``kind = "command"``) applies the first interval's speed and steering every
-control period (replanning at 10 Hz); the band behind it is in ``info["trajectory"]``.
+control period (replanning at 10 Hz); the band behind it is in ``info["trajectory"]``. With
+``hold`` [s] it re-solves only when the band has been followed that long or is no longer
+valid: in between it commands the band's control of the current time, while the robot is
+within ``hold_tolerance`` of where the band puts it and the band ahead keeps its clearance
+to the current observation (``info["held"]``).
 ``teb_path`` (:class:`TebPathPlanner`, ``kind = "path"``) hands the timed band (poses and
 times) to a follower and replans every ``replan_period`` [s] (default 0.2 s). Two ids are
 needed because ``Planner.kind`` is a class attribute.
