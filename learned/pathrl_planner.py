@@ -318,7 +318,7 @@ class PathRLPlanner(Planner):
         boxes = footprint_boxes(self._robot, poses.reshape(-1, 3))
         boxes[:, :2] -= (x0, y0)
         world = self._observed_world(obs)
-        c = np.array([world.static_clearance(b) for b in boxes])
+        c = world.static_clearances(boxes)
         ag = obs.agents
         if self.config.shield_agents and len(ag.radii):
             pos = ag.positions - np.array([x0, y0])

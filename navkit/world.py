@@ -155,6 +155,18 @@ class World:
             c = min(c, self.grid.box_clearance(box, GRID_CLEARANCE_CAP))
         return c
 
+    def static_clearances(self, boxes: FloatArray) -> FloatArray:
+        """:meth:`static_clearance` of each oriented box of ``boxes`` (N, 5): (N,) [m], the
+        obstacles and walls in one compiled call (a path's footprints, a shield's candidates)."""
+        b = np.ascontiguousarray(boxes, dtype=float).reshape(-1, 5)
+        c = np.asarray(
+            _k.boxes_clearance(b, self.circles, self.rects, self.width, self.height, self.walls)
+        )
+        if self.grid is not None:
+            for i in np.flatnonzero(c > 0.0):
+                c[i] = min(c[i], self.grid.box_clearance(b[i], GRID_CLEARANCE_CAP))
+        return c
+
     def disc_clearance(
         self, box: FloatArray, positions: FloatArray, radii: FloatArray
     ) -> FloatArray:
