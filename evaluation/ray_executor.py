@@ -69,6 +69,7 @@ from navkit.evaluation.harness import (
 )
 from navkit.evaluation.store import ERROR_OUTCOME, EpisodeResult, RobotResult, RunKey
 
+from navkit import ray_local
 from navkit.config import ConfigError, NavkitError
 from navkit.ray_local import init_local_ray
 
@@ -290,22 +291,8 @@ def _failed_result(runner: EpisodeRunner, key: RunKey, error: str) -> EpisodeRes
 
 
 def check_reachable(address: str, timeout_s: float = 5.0) -> None:
-    """Fail fast if ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts no TCP connection within
-    ``timeout_s`` [s]; Ray itself retries an unreachable address for minutes. Other
-    addresses (``auto``) are left to Ray."""
-    import socket
-
-    hostport = address.removeprefix("ray://")
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not port.isdigit() or not host:
-        return
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
-    except OSError as e:
-        raise RayExecutorError(
-            f"--address {address}: cannot reach a Ray head there ({e}); is `ray start --head` "
-            "running on that machine and the port open (see docs/ray.md)?"
-        ) from None
+    """:func:`navkit.ray_local.check_reachable` raising :class:`RayExecutorError`."""
+    ray_local.check_reachable(address, timeout_s, RayExecutorError)
 
 
 @dataclass(frozen=True)

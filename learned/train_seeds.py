@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
+from navkit import ray_local
 from navkit.config import ConfigError, NavkitError
 from navkit.ray_local import init_local_ray
 
@@ -408,22 +409,8 @@ class RayConnectionError(NavkitError):
 
 
 def check_reachable(address: str, timeout_s: float = 5.0) -> None:
-    """Fail fast if ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts no TCP connection within
-    ``timeout_s`` [s] (Ray itself retries an unreachable address for minutes); ``auto`` is
-    left to Ray. The evaluation harness's Ray executor makes the same check: the learned
-    package may not import its module (tests/test_imports.py, rule 2)."""
-    import socket
-
-    host, sep, port = address.removeprefix("ray://").rpartition(":")
-    if not sep or not port.isdigit() or not host:
-        return
-    try:
-        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
-    except OSError as e:
-        raise RayConnectionError(
-            f"--address {address}: cannot reach a Ray head there ({e}); is `ray start --head` "
-            "running on that machine and the port open (see docs/ray.md)?"
-        ) from None
+    """:func:`navkit.ray_local.check_reachable` raising :class:`RayConnectionError`."""
+    ray_local.check_reachable(address, timeout_s, RayConnectionError)
 
 
 def _connect(address: str | None, cpus: int, ray_init: dict[str, Any] | None) -> tuple[Any, bool]:

@@ -1,4 +1,5 @@
-"""A private Ray cluster on this machine that listens on the loopback only.
+"""Ray connections: a private cluster on this machine that listens on the loopback only, and
+a fast check of a cluster address.
 
 On Linux, Ray (2.61) replaces a ``_node_ip_address`` of ``127.0.0.1`` with the machine's
 routable address, and its GCS server, raylet and client server then listen on every interface,
@@ -20,6 +21,26 @@ from typing import Any
 from navkit.config import NavkitError
 
 LOOPBACK = "127.0.0.1"
+
+
+def check_reachable(
+    address: str, timeout_s: float = 5.0, error: type[NavkitError] = NavkitError
+) -> None:
+    """Raise ``error`` at once if ``HOST:PORT`` (or ``ray://HOST:PORT``) accepts no TCP
+    connection within ``timeout_s`` [s]; Ray itself retries an unreachable address for
+    minutes. Other addresses (``auto``) are left to Ray."""
+    import socket
+
+    host, sep, port = address.removeprefix("ray://").rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=timeout_s).close()
+    except OSError as e:
+        raise error(
+            f"--address {address}: cannot reach a Ray head there ({e}); is `ray start --head` "
+            "running on that machine and the port open (see docs/ray.md)?"
+        ) from None
 
 
 def init_local_ray(num_cpus: int, **kwargs: Any) -> Any:

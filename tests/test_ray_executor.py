@@ -4,13 +4,8 @@ this module (skipped where ray is not installed)."""
 
 from __future__ import annotations
 
-import logging
 import os
-import shutil
-import sys
-import tempfile
 from collections import Counter, deque
-from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -226,52 +221,6 @@ class TestShipping:
 
 RAY = pytest.mark.xdist_group("ray")
 """Under ``pytest -n N --dist loadgroup`` every Ray test runs in one worker: one cluster."""
-
-
-@pytest.fixture(scope="module")
-def ray_cluster() -> Iterator[Any]:
-    """A 2-CPU Ray cluster on 127.0.0.1 in a short private temp folder (Ray's socket paths
-    must stay under 107 characters), without token files in the home folder."""
-    tmp = tempfile.mkdtemp(prefix="nkray", dir="/tmp")
-    env = {
-        "RAY_AUTH_MODE": "disabled",
-        # Ray turns 127.0.0.1 into the machine's reachable address unless it runs as a
-        # single-machine cluster (its Windows/macOS mode); read when ray is imported.
-        "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0",
-        "TMPDIR": tmp,  # the workers materialize shipped files here
-    }
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
-        ray = pytest.importorskip("ray")
-        consts: Any = getattr(getattr(ray, "_private", None), "ray_constants", None)
-        single = getattr(consts, "ENABLE_RAY_CLUSTER", None)
-        if single is not None:
-            consts.ENABLE_RAY_CLUSTER = False  # in case ray was imported before this fixture
-        ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
-        try:
-            ray.init(
-                num_cpus=2,
-                include_dashboard=False,
-                _temp_dir=tmp,
-                _node_ip_address="127.0.0.1",
-                logging_level=logging.WARNING,
-                log_to_driver=False,
-            )
-            assert {n["NodeManagerAddress"] for n in ray.nodes()} == {"127.0.0.1"}
-            yield ray
-        finally:
-            ray.shutdown()
-            ray.cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
-            if single is not None:
-                consts.ENABLE_RAY_CLUSTER = single
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
-        shutil.rmtree(tmp, ignore_errors=True)
 
 
 @RAY
