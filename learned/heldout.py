@@ -28,7 +28,7 @@ CARD_COLUMNS = ("CUR", "LEN", "TIME", "dtheta", "collision")
 def card_metrics() -> tuple[Any, ...]:
     """The tables' metric columns (:data:`navkit.evaluation.tables.DEFAULT_METRICS`: CUR,
     LEN, TIME, delta-theta over successful episodes) and the collision rate over all."""
-    from navkit.evaluation.tables import DEFAULT_METRICS, MetricSpec
+    from navkit.evaluation import DEFAULT_METRICS, MetricSpec
 
     by_label = {m.label: m for m in DEFAULT_METRICS}
     collision = MetricSpec("collision", "collision", "all", "", 3, "COLL")
@@ -38,7 +38,7 @@ def card_metrics() -> tuple[Any, ...]:
 def heldout_manifest(families: Sequence[str], episodes: int, start: int = 0) -> Any:
     """The manifest of ``episodes`` test seeds of each family from offset ``start`` of the
     test split (episode-major)."""
-    from navkit.evaluation.manifest import Manifest, ManifestEntry
+    from navkit.evaluation import Manifest, ManifestEntry
 
     from navkit.seeds import split_seeds
 
@@ -65,10 +65,14 @@ def evaluate(
     ``follower`` None: the planner's own (``preferred_follower``). ``workers``: harness worker
     processes (0: this process). ``store``: an episode store to keep (and resume from); None:
     a temporary one. Returns family -> record."""
-    from navkit.evaluation.harness import PlannerRun, run_harness
-    from navkit.evaluation.provenance import collect_provenance
-    from navkit.evaluation.store import EpisodeStore
-    from navkit.evaluation.tables import build_table, table_records
+    from navkit.evaluation import (
+        EpisodeStore,
+        PlannerRun,
+        build_table,
+        collect_provenance,
+        run_harness,
+        table_records,
+    )
 
     from navkit.registry import follower_spec_for, make_follower, make_planner
 

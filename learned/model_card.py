@@ -96,7 +96,7 @@ def planner_spec(name: str) -> str:
 
 def paper_succ(algorithm: str) -> dict[str, float]:
     """The paper's SUCC (Table I) of ``algorithm`` on :data:`PAPER_FAMILIES`."""
-    from navkit.evaluation.report_paper import METHODS, PAPER_TABLE1
+    from navkit.evaluation import METHODS, PAPER_TABLE1
 
     label = next((k for k, v in METHODS.items() if v == algorithm), None)
     return {

@@ -75,17 +75,7 @@ REGISTRY_CALLS = frozenset({"register_planner", "register_follower"})
 
 IMPORT_CALLS = frozenset({"import_module", "__import__", "find_spec"})
 
-KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {
-    **{
-        ("navkit.learned.heldout", f"navkit.evaluation.{m}"): (
-            "issue 17: the names the cards need become evaluation's public API"
-        )
-        for m in ("manifest", "harness", "provenance", "store", "tables")
-    },
-    ("navkit.learned.model_card", "navkit.evaluation.report_paper"): (
-        "issue 17: the names the cards need become evaluation's public API"
-    ),
-}
+KNOWN_VIOLATIONS: dict[tuple[str, str], str] = {}
 """(importer, imported module) -> the issue that removes it."""
 
 
