@@ -85,6 +85,15 @@ class NavkitNode(Node):
 
     def __init__(self, overrides: dict[str, Any] | None = None, **node_kw: Any) -> None:
         super().__init__(NODE_NAME, **node_kw)
+        try:
+            self._setup(overrides)
+        except BaseException:
+            # a refused parameter: the half-made node leaves the graph now, not when the
+            # garbage collector gets to it (a second node of this name would warn meanwhile)
+            self.destroy_node()
+            raise
+
+    def _setup(self, overrides: dict[str, Any] | None) -> None:
         defaults = parameter_defaults()
         overrides = overrides or {}
         for name in overrides:
