@@ -203,6 +203,7 @@ def bench_shield(episodes: int) -> None:
     candidate scoring only when the policy's path is not clear."""
     from navkit.learned.pathrl_planner import PathRLPlanner
 
+    from navkit.registry import follower_for
     from navkit.scenarios import make_scenario
     from navkit.sim import run_episode
 
@@ -211,7 +212,8 @@ def bench_shield(episodes: int) -> None:
         lat: list[float] = []
         events = 0
         for seed in range(7000, 7000 + episodes):
-            ep = run_episode(make_scenario("static24", seed), planner, seed=seed)[0]
+            sc = make_scenario("static24", seed)
+            ep = run_episode(sc, planner, follower_for(planner), seed=seed)[0]
             lat += ep.plan_latencies
             events += len(planner.shield_events)
         med, p95 = _stats(lat)

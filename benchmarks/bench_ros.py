@@ -27,7 +27,7 @@ import warnings
 
 import numpy as np
 
-from navkit.registry import make_planner
+from navkit.registry import follower_for, make_planner
 from navkit.ros.core import NavCore, NodeConfig, Scan
 from navkit.scenarios import make_scenario
 from navkit.sim import Simulation, run_episode
@@ -46,7 +46,9 @@ def _stats(a: list[float] | np.ndarray) -> str:
 def bare(planner: str, family: str, seeds: range) -> list[float]:
     out: list[float] = []
     for seed in seeds:
-        ep = run_episode(make_scenario(family, seed), make_planner(planner), seed=seed)[0]
+        ep = run_episode(
+            make_scenario(family, seed), p := make_planner(planner), follower_for(p), seed=seed
+        )[0]
         out += ep.plan_latencies
     return out
 

@@ -38,6 +38,7 @@ import numpy as np
 
 from navkit._kernels import box_clearance, laser_scan
 from navkit.agents import ExternalAgents
+from navkit.config import ConfigError
 from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
 from navkit.paths import TrackedPath
 from navkit.planning import (
@@ -500,15 +501,16 @@ def run_episode(
     Each robot gets its own deep copy of ``planner`` (and of ``follower``), reset with the
     same ``seed`` (default: the scenario's) and its robot index. A path planner is driven by
     the caller's ``follower`` (:func:`navkit.registry.follower_for` makes the one ``navkit
-    run`` uses); a command planner takes none. ``follower_id`` labels the episodes (default: the
-    follower's registry spec, else its class name). ``route`` (``"auto"`` / ``"none"``)
+    run`` uses; a path planner without one is refused); a command planner takes none.
+    ``follower_id`` labels the episodes (default: the follower's registry spec, else its class
+    name). ``route`` (``"auto"`` / ``"none"``)
     overrides the scene's ``route`` setting.
     """
     if planner.kind == "path" and follower is None:
-        from navkit.registry import follower_spec_for, make_follower
-
-        follower_id = follower_spec_for(planner, follower_id)
-        follower = make_follower(follower_id)
+        raise ConfigError(
+            f"{type(planner).__name__} outputs paths and needs a follower: pass one "
+            "(navkit.registry.follower_for(planner) gives the one navkit run uses)"
+        )
     seed = scenario.seed if seed is None else seed
     sim = Simulation(scenario, sensor, seed, route)
     n = len(sim.robots)

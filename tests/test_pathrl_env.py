@@ -11,6 +11,7 @@ from navkit.learned.curriculum import Curriculum, CurriculumTracker, Stage, pape
 from navkit.learned.pathrl_env import PathRLEnv, PathRLEnvConfig
 
 from navkit.config import ConfigError
+from navkit.registry import follower_for
 from navkit.scenarios import RobotSpec, Scenario
 
 STRAIGHT = np.zeros(3, np.float32)
@@ -266,11 +267,10 @@ def test_planner_runs_deterministically(untrained_checkpoint: Path) -> None:
     sc = make_scenario("static4", 1)
     p = PathRLPlanner(checkpoint=str(untrained_checkpoint))
     assert p.kind == "path" and p.needs_costmap and p.speed == 0.5
-    e1 = run_episode(sc, p, seed=1, max_steps=60)[0]
+    e1 = run_episode(sc, p, follower_for(p), seed=1, max_steps=60)[0]
     paths1 = [q.copy() for _, q in p.planned_paths]
-    e2 = run_episode(sc, PathRLPlanner(checkpoint=str(untrained_checkpoint)), seed=1, max_steps=60)[
-        0
-    ]
+    p2 = PathRLPlanner(checkpoint=str(untrained_checkpoint))
+    e2 = run_episode(sc, p2, follower_for(p2), seed=1, max_steps=60)[0]
     assert np.array_equal(e1.states, e2.states)
     assert len(paths1) == len(e1.plans) >= 2
     # Each plan starts at the robot and is a 0.4 m-long Bézier path ahead of it.
@@ -441,7 +441,9 @@ def test_planner_uses_the_checkpoint_action_map(untrained_checkpoint: Path, tmp_
     write_metadata(p, PathRLEnvConfig(action_map="second_difference"))
     planner = PathRLPlanner(checkpoint=str(p))
     assert planner.env_config.action_map == "second_difference"
-    ep = run_episode(make_scenario("static4", 2), planner, seed=2, max_steps=30)[0]
+    ep = run_episode(
+        make_scenario("static4", 2), planner, follower_for(planner), seed=2, max_steps=30
+    )[0]
     a = planner.actions[0]
     st = ep.states[0]
     ctrl = bezier.control_points(a, action_map="second_difference")

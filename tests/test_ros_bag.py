@@ -20,6 +20,7 @@ pytest.importorskip("mcap_ros2", reason="the record extra is not installed (navk
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
+from navkit.registry import follower_for
 from navkit.ros.bag import _DEFS, RECORDED_TYPES, check_bag, record_episode
 
 
@@ -49,7 +50,7 @@ def test_bag_holds_the_episode(tmp_path, monkeypatch):
         return r
 
     monkeypatch.setattr(Simulation, "scan", scan)
-    ep = run_episode(sc, make_planner("straight"), seed=2)[0]
+    ep = run_episode(sc, p := make_planner("straight"), follower_for(p), seed=2)[0]
     monkeypatch.setattr(Simulation, "scan", real_scan)
     T = len(ep.commands)
     assert T > 20 and len(seen) == T and len(ep.plans) >= 1
@@ -108,7 +109,7 @@ def test_bag_holds_the_episode(tmp_path, monkeypatch):
 
 def test_several_robots_get_prefixed_topics_and_frames(tmp_path):
     sc = resolve_scenario("agents8", 0)
-    eps = run_episode(sc, make_planner("straight"), seed=0, max_steps=15)
+    eps = run_episode(sc, p := make_planner("straight"), follower_for(p), seed=0, max_steps=15)
     msgs = _read(record_episode(sc, eps, tmp_path / "swarm.mcap"))
     for i, ep in enumerate(eps):
         scans = msgs[f"robot{i}/scan"]

@@ -11,7 +11,7 @@ import pytest
 
 from navkit.config import ConfigError
 from navkit.metrics import episode_metrics
-from navkit.registry import make_planner
+from navkit.registry import follower_for, make_planner
 from navkit.ros.core import (
     NavCore,
     NodeConfig,
@@ -88,7 +88,7 @@ def test_straight_through_the_core_equals_navkit_run():
     # same episode to rounding, step for step.
     for family, seed in (("static4", 0), ("empty", 0)):
         sc = resolve_scenario(family, seed)
-        ep = run_episode(sc, make_planner("straight"), seed=seed)[0]
+        ep = run_episode(sc, p := make_planner("straight"), follower_for(p), seed=seed)[0]
         m = episode_metrics(ep)
         outcome, t, length, sim = drive(sc, NodeConfig(planner="straight", trigger="scan"))
         assert outcome == m["outcome"] == "success"
@@ -102,7 +102,7 @@ def test_pathrl_through_the_core_matches_navkit_run():
     # safety interruption (laser returns instead of the true shapes, none behind the robot).
     # On static16 seed 1 the episode is the same to 1 mm.
     sc = resolve_scenario("static16", 1)
-    m = episode_metrics(run_episode(sc, make_planner("pathrl"), seed=1)[0])
+    m = episode_metrics(run_episode(sc, p := make_planner("pathrl"), follower_for(p), seed=1)[0])
     outcome, t, length, _ = drive(sc, NodeConfig(planner="pathrl", trigger="scan"))
     assert outcome == m["outcome"] == "success"
     assert t == pytest.approx(m["time"], abs=1e-9)
@@ -214,7 +214,7 @@ def test_route_on_a_shipped_map_reaches_the_goal_as_navkit_run():
     # without the map the node skips the sight pull-back and re-planning of the sub-goal rule,
     # so the episode may differ slightly: same outcome, time within 5 %
     sc = resolve_scenario("hall", 0)
-    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    m = episode_metrics(run_episode(sc, p := make_planner("straight"), follower_for(p), seed=0)[0])
     sim = Simulation(sc, seed=0)
     tracker = sim.trackers[0]
     assert tracker is not None and tracker.route is not None

@@ -28,7 +28,7 @@ with warnings.catch_warnings():
     from rclpy.context import Context
 
 from navkit.metrics import episode_metrics
-from navkit.registry import make_planner
+from navkit.registry import follower_for, make_planner
 from navkit.ros import configure_middleware
 from navkit.ros.core import ParameterError
 from navkit.scenarios import resolve_scenario
@@ -70,7 +70,7 @@ def _episode(context, planner: str, family: str, seed: int, command_type: str):
         nav.core.close()
         nav.destroy_node()
         robot.destroy_node()
-    m = episode_metrics(run_episode(sc, make_planner(planner), seed=seed)[0])
+    m = episode_metrics(run_episode(sc, p := make_planner(planner), follower_for(p), seed=seed)[0])
     return result, m
 
 
@@ -118,7 +118,7 @@ def test_lockstep_sends_again_when_the_first_goal_and_scan_are_lost(context):
         nav.core.close()
         nav.destroy_node()
         robot.destroy_node()
-    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    m = episode_metrics(run_episode(sc, p := make_planner("straight"), follower_for(p), seed=0)[0])
     assert dropped == {"goal": 1, "scan": 1}
     assert r.outcome == m["outcome"] == "success"
     assert r.steps == round(m["time"] / sc.robot.dt)
@@ -281,7 +281,7 @@ def test_navkit_ros_process_drives_the_robot_and_stops_on_sigterm(context):
         robot.destroy_node()
         proc.send_signal(signal.SIGTERM)
         out = proc.communicate(timeout=20)[0]
-    m = episode_metrics(run_episode(sc, make_planner("straight"), seed=0)[0])
+    m = episode_metrics(run_episode(sc, p := make_planner("straight"), follower_for(p), seed=0)[0])
     assert (r.outcome, r.time) == (m["outcome"], pytest.approx(m["time"], abs=1e-9))
     assert proc.returncode == 0, out
     assert "SIGTERM" in out and "Traceback" not in out

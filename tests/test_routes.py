@@ -20,7 +20,7 @@ import yaml
 from navkit.config import ConfigError
 from navkit.maps import FREE, OCCUPIED, OccupancyMap, load_map, save_map
 from navkit.metrics import episode_metrics
-from navkit.registry import make_planner
+from navkit.registry import follower_for, make_planner
 from navkit.routes import NO_ROUTE_STATUS, SubgoalTracker, clearance_grid, plan_route
 from navkit.scenarios import load_scenario, make_scenario
 from navkit.sim import Outcome, Simulation, run_episode
@@ -166,7 +166,14 @@ _MAX_STEPS_OF = {"agents8/straight": 150, "dyn4x4/teb": 100}
 def _fingerprint(family: str, planner: str, seed: int) -> list[list[object]]:
     steps = _MAX_STEPS_OF.get(f"{family}/{planner}", _MAX_STEPS[planner])
     sc = make_scenario(family, seed)
-    eps = run_episode(sc, make_planner(planner), seed=seed, max_steps=steps, record_scene=False)
+    eps = run_episode(
+        sc,
+        p := make_planner(planner),
+        follower_for(p),
+        seed=seed,
+        max_steps=steps,
+        record_scene=False,
+    )
     rows: list[list[object]] = []
     for ep in eps:
         m = episode_metrics(ep)
@@ -316,7 +323,7 @@ def test_no_route_is_an_outcome_not_a_crash(tmp_path: Path) -> None:
     cells[30:32, :] = OCCUPIED  # wall across the bottom corridor at x = 1.5 m
     save_map(OccupancyMap(cells, 0.05), tmp_path / "l.yaml")
     sc = load_scenario(p)
-    ep = run_episode(sc, make_planner("straight"), record_scene=False)[0]
+    ep = run_episode(sc, p := make_planner("straight"), follower_for(p), record_scene=False)[0]
     assert ep.outcome is Outcome.NO_ROUTE
     assert ep.plan_statuses == {NO_ROUTE_STATUS: 1}
     assert ep.error is None  # a result the harness stores, not an error row it reruns
@@ -359,10 +366,12 @@ def test_explicit_waypoints(tmp_path: Path) -> None:
 
 def test_a_route_takes_the_straight_planner_through_a_building() -> None:
     sc = make_scenario("hall", 0)
-    routed = run_episode(sc, make_planner("straight"), record_scene=False)[0]
+    routed = run_episode(sc, p := make_planner("straight"), follower_for(p), record_scene=False)[0]
     assert routed.outcome is Outcome.SUCCESS
     assert routed.route is not None
-    plain = run_episode(sc, make_planner("straight"), record_scene=False, route="none")[0]
+    plain = run_episode(
+        sc, p := make_planner("straight"), follower_for(p), record_scene=False, route="none"
+    )[0]
     assert plain.outcome is Outcome.COLLISION_STATIC and plain.route is None
 
 

@@ -160,3 +160,13 @@ def test_advance_ends_robots_by_the_episode_rules():
     sim = Simulation(make_scenario("agents8", 0), seed=0)
     res = advance(sim, [None] * 8)
     assert res.stepped == [False] * 8 and all(sim.active)
+
+
+def test_a_path_planner_without_a_follower_is_refused() -> None:
+    from navkit.config import ConfigError
+
+    sc = make_scenario("static4", 0)
+    with pytest.raises(ConfigError, match="needs a follower"):
+        run_episode(sc, make_planner("straight"))
+    p = make_planner("straight")
+    assert run_episode(sc, p, follower_for(p), max_steps=3)[0].follower == "pure_pursuit"
