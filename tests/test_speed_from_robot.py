@@ -128,3 +128,17 @@ def test_fixed_episodes_drive_as_before(case: tuple[str, str, float | None, int,
 if __name__ == "__main__":
     FIXTURE.write_text(json.dumps(_record(), indent=1) + "\n")
     print(f"wrote {FIXTURE}")
+
+
+@pytest.mark.parametrize("spec", ["pathrl", "ppo", "sac", "psd", "pathrl:speed_from_robot=true"])
+def test_the_robot_config_is_the_speed_limit_of_every_learned_planner(spec: str) -> None:
+    # policies trained on the default robot (0.6 m/s) driving one limited to 0.3 m/s: whatever
+    # the checkpoint or the planner's options request, no driven speed exceeds max_speed
+    from navkit.registry import follower_for
+
+    sc = resolve_scenario("static16@max_speed=0.3", 2)
+    planner = make_planner(spec)
+    ep = run_episode(sc, planner, follower_for(planner), seed=2, max_steps=120)[0]
+    speeds = [abs(s[3]) for s in ep.states]
+    assert max(speeds) <= sc.robot.max_speed + 1e-9
+    assert max(speeds) > 0.25  # the limit binds: the policy asks for more than 0.3 m/s
