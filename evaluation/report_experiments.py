@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -27,6 +27,7 @@ from navkit.evaluation.report_paper import (
     PAPER_TABLE5,
     PaperCells,
 )
+from navkit.evaluation.seed_means import seed_specs
 from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import DEFAULT_METRICS, MetricSpec, ResultsTable
 
@@ -176,10 +177,27 @@ class ReportConfig:
     trajectory_seeds: int = 2
     gallery_max: int = 8
     n_resamples: int = 2000
+    model_seeds: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    """Method spec -> the specs of its training seeds, seed 0 (the spec itself) first. A
+    method not given here gets the shipped seeds of its model
+    (:func:`navkit.evaluation.seed_means.seed_specs`); a method with several seeds is
+    reported as the mean over them (:func:`navkit.evaluation.seed_means.combine_seeds`)."""
 
     def __post_init__(self) -> None:
         if not self.tables:
             self.tables = default_tables()
+        methods = [s for t in self.tables for s in t.methods.values()]
+        for spec in dict.fromkeys([*methods, *self.speed_models.values()]):
+            if spec not in self.model_seeds:
+                self.model_seeds[spec] = seed_specs(spec)
+
+    def seeds_of(self, specs: Iterable[str]) -> dict[str, tuple[str, ...]]:
+        """``specs`` (deduplicated, in order) -> the specs of their training seeds."""
+        return {s: self.model_seeds.get(s, (s,)) for s in dict.fromkeys(specs)}
+
+    def with_seeds(self, specs: Iterable[str]) -> list[str]:
+        """Every seed spec of ``specs``: the specs the harness runs."""
+        return list(dict.fromkeys(x for ss in self.seeds_of(specs).values() for x in ss))
 
 
 def default_tables() -> tuple[TableSpec, ...]:

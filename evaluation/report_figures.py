@@ -5,11 +5,12 @@ grouped by cause)."""
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from navkit.evaluation.report_experiments import Availability, TableSpec, _metric_specs
+from navkit.evaluation.seed_means import combine_seeds
 from navkit.evaluation.store import ERROR_OUTCOME
 from navkit.evaluation.tables import build_table
 
@@ -33,8 +34,11 @@ def speed_figure(
     scenarios: Sequence[str],
     speeds: Sequence[float],
     out: Path,
+    seeds: Mapping[str, Sequence[str]] | None = None,
 ) -> list[dict[str, Any]]:
-    """SUCC and CUR against the maximum speed; returns the plotted numbers."""
+    """SUCC and CUR against the maximum speed; returns the plotted numbers. ``seeds`` maps a
+    model's spec to the specs of its training seeds: such a model's point is the mean over
+    its seeds, its bar the lowest to the highest seed (``n_seeds`` in the numbers)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -42,8 +46,15 @@ def speed_figure(
 
     label_of = {v: k for k, v in models.items()}
     variants = [f"{s}@max_speed={v:g}" for s in scenarios for v in speeds]
-    table = build_table(
-        rows, scenarios=variants, planners=list(models.values()), metrics=_metric_specs(("CUR",))
+    seeds = seeds or {}
+    table = combine_seeds(
+        build_table(
+            rows,
+            scenarios=variants,
+            planners=[x for m in models.values() for x in seeds.get(m, (m,))],
+            metrics=_metric_specs(("CUR",)),
+        ),
+        seeds,
     )
     pts = []
     for r in table.rows:
@@ -54,6 +65,7 @@ def speed_figure(
                 "scenario": base,
                 "max_speed": float(opt),
                 "n": r.n,
+                "n_seeds": r.n_seeds,
                 "succ": r.succ.estimate,
                 "succ_low": r.succ.low,
                 "succ_high": r.succ.high,
@@ -81,7 +93,9 @@ def speed_figure(
                 [max(0.0, p[f"{k}_high"] - p[k]) if math.isfinite(p[k]) else 0 for p in ps],
             ]
             ax.errorbar(x, y, yerr=err, fmt=style, capsize=2, label=f"{m}-{tag}")
-    for ax, t in zip(axes, ("SUCC (Wilson 95 %)", "CUR [1/m] (bootstrap 95 %)"), strict=True):
+    spread = " or seeds' range" if any(p["n_seeds"] > 1 for p in pts) else ""
+    titles = (f"SUCC (Wilson 95 %{spread})", f"CUR [1/m] (bootstrap 95 %{spread})")
+    for ax, t in zip(axes, titles, strict=True):
         ax.set_xlabel("maximum speed at test [m/s]")
         ax.set_title(t, fontsize=9)
         ax.grid(alpha=0.3)

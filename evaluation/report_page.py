@@ -60,13 +60,18 @@ def table_markdown(
                         + (" (see *Not available*)." if listed else f" ({why}).")
                     )
                 continue
-            cells = [_label(spec, s), label, str(r.n)]
+            cells = [
+                _label(spec, s),
+                label,
+                f"{r.n} ({r.n_seeds} seeds)" if r.n_seeds > 1 else str(r.n),
+            ]
+            a, b = ("{", "}") if r.n_seeds > 1 else ("[", "]")
             for c in spec.columns:
                 iv, d = _iv(r, c), _digits(c)
                 cells.append(
                     "n/a"
                     if iv.n == 0 or not math.isfinite(iv.estimate)
-                    else f"{iv.estimate:.{d}f} [{iv.low:.{d}f}, {iv.high:.{d}f}]"
+                    else f"{iv.estimate:.{d}f} {a}{iv.low:.{d}f}, {iv.high:.{d}f}{b}"
                 )
             cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
             lines.append("| " + " | ".join(cells) + " |")
@@ -82,6 +87,15 @@ def table_markdown(
     if note:
         lines.append("")
         lines.append(note)
+    seeded = sorted({r.n_seeds for r in table.rows if r.n_seeds > 1})
+    if seeded:
+        lines.append("")
+        lines.append(
+            "A row with N (k seeds) pools k training seeds of its method: each value is the mean "
+            "of the seeds' own values and {low, high} the lowest and the highest seed's value (the "
+            "spread between seeds, not a confidence interval); the paper agrees when its value "
+            f"lies in that spread. Each seed's own row: `{spec.id}_seeds.md`."
+        )
     return "\n".join(lines), verdicts
 
 

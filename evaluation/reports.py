@@ -114,6 +114,7 @@ from navkit.evaluation.report_paper import (
     SCEN_LABELS,
     PaperCells,
 )
+from navkit.evaluation.seed_means import combine_seeds
 from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import ResultsTable, build_table, pairwise_tests, write_outputs
 
@@ -192,8 +193,9 @@ def build_reports(
     n_workers = default_workers() if workers is None else workers
     speed_eps = cfg.speed_episodes or max(20, cfg.episodes // 5)
     long_eps = _long_episodes(cfg)
-    all_specs = [s for t in cfg.tables for s in t.methods.values()]
-    all_specs += list(cfg.speed_models.values())
+    all_specs = cfg.with_seeds(
+        [*(s for t in cfg.tables for s in t.methods.values()), *cfg.speed_models.values()]
+    )
     speed_variants = [f"{s}@max_speed={v:g}" for s in cfg.speed_scenarios for v in cfg.speeds]
     all_scen = [s for t in cfg.tables for s in t.scenarios] + speed_variants
     for path, flag in ((out, "--out"), (cache, "--cache")):
@@ -228,11 +230,13 @@ def build_reports(
             logs.append(res.log)
             all_rows.append((t.store, res.rows))
             for label, spec in t.methods.items():
-                labels.setdefault(spec, label)
+                for j, sp in enumerate(cfg.model_seeds.get(spec, (spec,))):
+                    labels.setdefault(sp, f"{label} (seed {j})" if j else label)
             tables[t.id] = res.table
             sections.append(res.section)
         # speed robustness
-        sp_runs = [av.runs[s] for s in cfg.speed_models.values() if s in av.runs]
+        sp_seeds = cfg.seeds_of(cfg.speed_models.values())
+        sp_runs = [av.runs[s] for s in cfg.with_seeds(sp_seeds) if s in av.runs]
         logs.append(
             _run(
                 "speed",
@@ -249,7 +253,12 @@ def build_reports(
         )
         sp_rows = _rows_for(main, [r.planner for r in sp_runs], speed_variants, speed_eps, cfg.seed)
         pts = speed_figure(
-            sp_rows, cfg.speed_models, cfg.speed_scenarios, cfg.speeds, out / "speed_robustness.png"
+            sp_rows,
+            cfg.speed_models,
+            cfg.speed_scenarios,
+            cfg.speeds,
+            out / "speed_robustness.png",
+            seeds=sp_seeds,
         )
         _write_csv(out / "speed_robustness.csv", pts)
         sp_missing = [
@@ -385,7 +394,8 @@ def _table_experiment(
     """Run (or resume) table ``t``, write its files and return its page section. With
     ``figures``, the methods of :attr:`TableSpec.figures` are drawn on every scenario's first
     seed; ``built`` is a line naming how the section was made (a partial rebuild)."""
-    runs = [av.runs[s] for s in dict.fromkeys(t.methods.values()) if s in av.runs]
+    seeds = cfg.seeds_of(t.methods.values())
+    runs = [av.runs[s] for s in cfg.with_seeds(seeds) if s in av.runs]
     scen = [s for s in t.scenarios if s not in av.missing_scenarios]
     eps = _table_episodes(t, cfg)
     runner = runner_long if t.store == "long" else runner_main
@@ -395,14 +405,19 @@ def _table_experiment(
     specs = [r.planner for r in runs]
     rows = _rows_for(stores[t.store], specs, scen, eps, cfg.seed)
     inv: dict[str, str] = {}
+    seed_inv: dict[str, str] = {}
     for label, spec in t.methods.items():
         inv.setdefault(spec, label)
+        for k, s in enumerate(seeds[spec]):
+            seed_inv.setdefault(s, f"{label} (seed {k})" if len(seeds[spec]) > 1 else label)
+    several = any(len(v) > 1 for v in seeds.values())
+    methods = [s for s in seeds if s in specs]  # seed-0 specs: paired tests pair these
     pooled = _pooled(t, rows)
     cols = [c for c in t.columns_of() if c not in av.missing_scenarios]
     if t.groups:
         cols = [c for c in cols if c in t.groups or c in scen]
     metrics = _metric_specs(t.columns)
-    table = build_table(
+    per_seed = build_table(
         pooled,
         scenarios=cols,
         planners=specs,
@@ -410,14 +425,15 @@ def _table_experiment(
         n_resamples=cfg.n_resamples,
         seed=cfg.seed,
     )
+    table = combine_seeds(per_seed, seeds)
     pw = None
     ref = t.methods.get("PathRL") or next(iter(t.methods.values()))
-    if ref in specs and len(specs) > 1:
+    if ref in methods and len(methods) > 1:
         pw = pairwise_tests(
             pooled,
             ref,
             scenarios=cols,
-            planners=specs,
+            planners=methods,
             metrics=metrics,
             n_resamples=cfg.n_resamples,
             seed=cfg.seed,
@@ -429,6 +445,9 @@ def _table_experiment(
             )
     _relabel(table, inv)
     write_outputs(table, pw, out, stem=t.id, caption=t.title)
+    if several:
+        _relabel(per_seed, seed_inv)
+        write_outputs(per_seed, None, out, stem=f"{t.id}_seeds", caption=t.title + ", per seed")
     extra = ""
     if t.groups:
         per_route = build_table(
@@ -498,7 +517,7 @@ def build_only(
     for path, flag in ((out, "--out"), (cache, "--cache")):
         check_output_dir(path, flag, create=False)
     _check_cache(cache)
-    specs = [s for t in chosen for s in t.methods.values()]
+    specs = cfg.with_seeds(s for t in chosen for s in t.methods.values())
     av = check_availability(specs, [s for t in chosen for s in t.scenarios], cfg.follower, cfg.skip)
     check_output_dir(out, "--out")
     check_output_dir(cache, "--cache")
@@ -546,9 +565,13 @@ def build_only(
                 "experiment": vars(res.log),
                 "dependencies": dependency_versions(),
                 "planners": {
-                    s: av.runs[s].provenance.to_dict() for s in t.methods.values() if s in av.runs
+                    s: av.runs[s].provenance.to_dict()
+                    for s in cfg.with_seeds(t.methods.values())
+                    if s in av.runs
                 },
-                "not_available": {s: av.missing[s] for s in t.methods.values() if s in av.missing},
+                "not_available": {
+                    s: av.missing[s] for s in cfg.with_seeds(t.methods.values()) if s in av.missing
+                },
             }
             (out / f"{t.id}.provenance.json").write_text(
                 json.dumps(prov, indent=2, default=repr) + "\n"

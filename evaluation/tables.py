@@ -114,6 +114,10 @@ class TableRow:
     n_plans: int = 0
     n_not_counted: int = 0
     """Robot-episodes that ended in an error (outcome ``error``): not in ``n`` or any column."""
+    n_seeds: int = 1
+    """Training seeds pooled in this row (:mod:`navkit.evaluation.seed_means`). Above 1,
+    every value is the mean of the seeds' own estimates and its interval is the lowest and
+    the highest seed's (written ``{low, high}``), not a confidence interval."""
 
 
 @dataclass
@@ -296,10 +300,16 @@ def _fmt(x: float, digits: int) -> str:
     return "n/a" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def _fmt_ci(iv: Interval, digits: int) -> str:
+def _fmt_ci(iv: Interval, digits: int, seeds: int = 1) -> str:
+    """``value [low, high]``; over several seeds ``value {low, high}`` (their spread)."""
     if iv.n == 0 or not math.isfinite(iv.estimate):
         return "n/a"
-    return f"{iv.estimate:.{digits}f} [{iv.low:.{digits}f}, {iv.high:.{digits}f}]"
+    a, b = ("{", "}") if seeds > 1 else ("[", "]")
+    return f"{iv.estimate:.{digits}f} {a}{iv.low:.{digits}f}, {iv.high:.{digits}f}{b}"
+
+
+def _fmt_n(r: TableRow) -> str:
+    return f"{r.n} ({r.n_seeds} seeds)" if r.n_seeds > 1 else str(r.n)
 
 
 def _headers(table: ResultsTable) -> list[str]:
@@ -311,10 +321,12 @@ def _headers(table: ResultsTable) -> list[str]:
 
 
 def _cells(table: ResultsTable, r: TableRow) -> list[str]:
-    cells = [r.scenario, r.planner, str(r.n), _fmt_ci(r.succ, 3)]
+    cells = [r.scenario, r.planner, _fmt_n(r), _fmt_ci(r.succ, 3, r.n_seeds)]
     for m in table.metrics:
         iv = r.metrics[m.label]
-        cells.append(_fmt_ci(iv, m.digits) + (f" n={iv.n}" if m.over == "success" else ""))
+        cells.append(
+            _fmt_ci(iv, m.digits, r.n_seeds) + (f" n={iv.n}" if m.over == "success" else "")
+        )
     cells.append(f"{_fmt(r.latency_mean_ms, 2)} / {_fmt(r.latency_p95_ms, 2)}")
     cells.append(_err_cell(r))
     return cells
@@ -364,10 +376,12 @@ def _tex(s: str) -> str:
     return s
 
 
-def _tex_ci(iv: Interval, digits: int) -> str:
+def _tex_ci(iv: Interval, digits: int, seeds: int = 1) -> str:
     if iv.n == 0 or not math.isfinite(iv.estimate):
         return "--"
-    return f"{iv.estimate:.{digits}f} {{\\scriptsize[{iv.low:.{digits}f}, {iv.high:.{digits}f}]}}"
+    a, b = (r"\{", r"\}") if seeds > 1 else ("[", "]")
+    lo, hi = f"{iv.low:.{digits}f}", f"{iv.high:.{digits}f}"
+    return f"{iv.estimate:.{digits}f} {{\\scriptsize{a}{lo}, {hi}{b}}}"
 
 
 def format_latex(table: ResultsTable, caption: str = "Performance of the planners") -> str:
@@ -392,11 +406,11 @@ def format_latex(table: ResultsTable, caption: str = "Performance of the planner
         cells = [
             _tex(r.scenario) if r.scenario != prev else "",
             _tex(r.planner),
-            str(r.n),
-            _tex_ci(r.succ, 3),
+            _fmt_n(r),
+            _tex_ci(r.succ, 3, r.n_seeds),
         ]
         prev = r.scenario
-        cells += [_tex_ci(r.metrics[m.label], m.digits) for m in table.metrics]
+        cells += [_tex_ci(r.metrics[m.label], m.digits, r.n_seeds) for m in table.metrics]
         cells.append(f"{_fmt(r.latency_mean_ms, 2)} / {_fmt(r.latency_p95_ms, 2)}")
         lines.append(" & ".join(cells) + r" \\")
     lines += [r"\bottomrule", r"\end{tabular}}", r"\end{table}"]
@@ -414,6 +428,7 @@ def table_records(table: ResultsTable) -> list[dict[str, Any]]:
             "n": r.n,
             "n_errors": r.n_errors,
             "n_not_counted": r.n_not_counted,
+            "n_seeds": r.n_seeds,
             "succ": r.succ.estimate,
             "succ_low": r.succ.low,
             "succ_high": r.succ.high,
