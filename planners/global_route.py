@@ -90,7 +90,10 @@ class ObstacleMemory:
         new = False
         for kind, arr, store in (("c", circles, self._circles), ("r", rects, self._rects)):
             for row in np.asarray(arr, dtype=float).reshape(-1, 3 if kind == "c" else 5):
-                key = (kind, tuple(np.round(row, 3).tolist()))
+                key: tuple[str, tuple[float, ...]] = (
+                    kind,
+                    tuple(float(x) for x in np.round(np.asarray(row, dtype=float), 3).ravel()),
+                )
                 if key not in self._keys:
                     self._keys.add(key)
                     store.append(row.copy())
