@@ -35,14 +35,16 @@ def card_metrics() -> tuple[Any, ...]:
     return (*(by_label[c] for c in CARD_COLUMNS if c in by_label), collision)
 
 
-def heldout_manifest(families: Sequence[str], episodes: int, start: int = 0) -> Any:
-    """The manifest of ``episodes`` test seeds of each family from offset ``start`` of the
-    test split (episode-major)."""
+def heldout_manifest(
+    families: Sequence[str], episodes: int, start: int = 0, split: str = "test"
+) -> Any:
+    """The manifest of ``episodes`` seeds of ``split`` (``test`` or ``validation``) for each
+    family from offset ``start`` of that split (episode-major)."""
     from navkit.evaluation import Manifest, ManifestEntry
 
     from navkit.seeds import split_seeds
 
-    seeds = {f: split_seeds("test", episodes, f, start) for f in families}
+    seeds = {f: split_seeds(split, episodes, f, start) for f in families}
     entries = tuple(ManifestEntry(f, i, seeds[f][i]) for i in range(episodes) for f in families)
     return Manifest(tuple(families), episodes, 0, entries)
 
@@ -57,10 +59,12 @@ def evaluate(
     workers: int = 0,
     store: str | Path | None = None,
     progress: bool = False,
+    split: str = "test",
 ) -> dict[str, dict[str, Any]]:
     """Run planner ``spec`` (e.g. ``pathrl:checkpoint=sensor-frames``) on the test seeds of
     ``families`` through the harness and aggregate as the tables do (module docstring).
-    ``start``: offset of the first seed in the test split (0: seeds 0..episodes-1).
+    ``start``: offset of the first seed in the split (0: its first ``episodes`` seeds);
+    ``split``: ``test`` (what cards report) or ``validation`` (what model selection uses).
 
     ``follower`` None: the planner's own (``preferred_follower``). ``workers``: harness worker
     processes (0: this process). ``store``: an episode store to keep (and resume from); None:
@@ -85,7 +89,7 @@ def evaluate(
     )
     planner.close()
     run = PlannerRun(spec, follower_id, prov)
-    manifest = heldout_manifest(families, episodes, start)
+    manifest = heldout_manifest(families, episodes, start, split)
     with tempfile.TemporaryDirectory(prefix="navkit-heldout-") as tmp:
         path = Path(store) if store is not None else Path(tmp) / "episodes.sqlite"
         with EpisodeStore(path) as st:

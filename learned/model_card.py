@@ -430,6 +430,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     e.add_argument(
         "--first-seed", type=int, default=0, help="offset in the test split (200: seeds 200..)"
     )
+    e.add_argument(
+        "--split",
+        choices=("test", "validation"),
+        default="test",
+        help="the seed split: test (what cards report) or validation (for choosing models)",
+    )
     e.add_argument("--follower", default=None, help="a follower spec (default: the model's own)")
     e.add_argument("--workers", type=int, default=0, help="harness workers (0: this process)")
     e.add_argument("--store", default=None, help="keep the episodes in this store (resumable)")
@@ -463,6 +469,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             spec = planner_spec(a.model) if a.model in _known() else a.model
             if spec.partition(":")[0] not in ALGORITHMS:
                 p.error(f"evaluate: {a.model!r} is neither a shipped model nor a learned planner")
+            if a.record and a.split != "test":
+                p.error("evaluate --record: a card records test seeds (--split test)")
             if a.record and a.model not in _known():
                 p.error(f"evaluate --record: {a.model!r} is not a shipped model")
             t0 = time.perf_counter()
@@ -475,6 +483,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 workers=a.workers,
                 store=a.store,
                 progress=True,
+                split=a.split,
             )
             print(results_table(res))
             print(f"{spec}: {time.perf_counter() - t0:.0f} s", file=sys.stderr)

@@ -49,3 +49,20 @@ def test_a_later_offset_evaluates_other_test_seeds(tmp_path: Path) -> None:
     heldout.evaluate("straight", ["empty"], 2, start=200, store=store)
     with EpisodeStore(store, readonly=True) as st:
         assert sorted(r["seed"] for r in st.iter_rows()) == [200, 201]
+
+
+def test_validation_split_evaluates_validation_seeds(tmp_path: Path) -> None:
+    store = tmp_path / "v.sqlite"
+    heldout.evaluate("straight", ["empty"], 2, store=store, split="validation")
+    with EpisodeStore(store, readonly=True) as st:
+        seeds = sorted(r["seed"] for r in st.iter_rows())
+    assert seeds == split_seeds("validation", 2, "empty") and min(seeds) >= 5000
+
+
+def test_a_card_records_only_test_seeds(capsys: pytest.CaptureFixture[str]) -> None:
+    from navkit.learned import model_card
+
+    with pytest.raises(SystemExit) as exc:
+        model_card.main(["evaluate", "pathrl/default", "--split", "validation", "--record", "X"])
+    assert exc.value.code == 2
+    assert "a card records test seeds" in capsys.readouterr().err
