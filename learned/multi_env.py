@@ -25,6 +25,10 @@ at the step the decision ends, so the sum of an agent's rewards is its episode r
 the single-robot environment, and a learner stores one transition per ended decision
 (previous decision observation, its action, the reward, the observation now).
 
+PSD's pedestrian map (``VelocityEnvConfig.pedestrian_map``) draws the other robots of the
+scene beside the pedestrians (discs of their bounding radius with their velocities), as the
+observation of a deployed planner (:meth:`navkit.sim.Simulation.observe`) has them.
+
 Episode end. A robot ends on its own outcome (collision, arrival, a velocity stall, or the
 scene's time limit for every robot still running); ``terminated`` / ``truncated`` follow the
 single-robot rule, the agent leaves ``agents`` after that step and its robot leaves the world
@@ -72,6 +76,39 @@ def agent_name(i: int) -> str:
     return f"robot_{i}"
 
 
+class _VelocityEnvAllRobots(VelocityEnv):
+    """:class:`VelocityEnv` whose pedestrian map (PSD, ``pedestrian_map``) also draws the
+    other robots of the scene: discs of their bounding radius at their footprint centres
+    with their velocities, after the pedestrians and within sensor range, as
+    :meth:`navkit.sim.Simulation.observe` gives them to a deployed planner. Without the
+    pedestrian map, or with one robot, it is :class:`VelocityEnv`."""
+
+    def _frame(self, i: int = 0) -> tuple[Any, ...]:
+        frame = super()._frame(i)
+        sim = self.sim
+        assert sim is not None
+        if not self.config.pedestrian_map or len(sim.robots) < 2:
+            return frame
+        others = np.array(sim.active)
+        others[i] = False
+        if not others.any():
+            return frame
+        boxes, vel = sim._robot_table()  # what observe() draws the other robots from
+        x, y, _ = sim.sensor_pose(i)
+        pos, bvel = boxes[others, :2], vel[others]
+        rad = np.full(len(pos), sim.robot_config.bounding_radius)
+        seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < self.sensor.sensor_range
+        cost, goal, st, p0, v0, r0 = frame
+        return (
+            cost,
+            goal,
+            st,
+            np.concatenate((p0, pos[seen])),
+            np.concatenate((v0, bvel[seen])),
+            np.concatenate((r0, rad[seen])),
+        )
+
+
 class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
     """Every robot of a scene is an agent (see the module docstring).
 
@@ -105,7 +142,9 @@ class MultiRobotEnv(ParallelEnv[str, dict[str, np.ndarray], np.ndarray]):
         if action == "path":
             inner = PathRLEnv(config if config is not None else PathRLEnvConfig(), sensor)
         else:
-            inner = VelocityEnv(config if config is not None else VelocityEnvConfig(), sensor)
+            inner = _VelocityEnvAllRobots(
+                config if config is not None else VelocityEnvConfig(), sensor
+            )
         inner.drive_all_robots()
         inner.set_stage(families, weights)
         self.env = inner
@@ -289,9 +328,14 @@ class SelfPlayVecEnv(VecEnv):
     robot has ended, or that the scene has no robot for, reports ``transition: False``. A
     replay buffer of ``flat`` layout (:class:`navkit.learned.replay.FrameReplayBuffer`)
     stores exactly the transitions, with their own actions; the trainer counts env steps as
-    transitions. A scene starts its next episode when all its robots have ended, so every
-    slot's episode of a scene begins together. With one-robot scenes only (``slots`` 1) this
-    is SB3's ``DummyVecEnv`` over the single-robot environment, step for step.
+    transitions. PPO and PSD (velocity action: every live robot decides every step) run one
+    batched policy forward over all slots and keep the ``transition`` flags as their rollout
+    mask (:mod:`navkit.learned.ppo_selfplay`): the other slot-steps enter neither the loss
+    nor the advantages. A scene starts its next episode when all its robots have ended, so
+    every slot's episode of a scene begins together. With one-robot scenes only (``slots``
+    1) this is SB3's ``DummyVecEnv`` over the single-robot environment, step for step; a
+    one-robot scene in a scene's ``slots`` gives slot 0 the single-robot environment's
+    transitions and the other slots none.
     """
 
     def __init__(self, envs: list[MultiRobotEnv], slots: int) -> None:

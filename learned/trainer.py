@@ -153,8 +153,9 @@ class RunConfig:
     peers: Literal["self_play", "straight"] = "self_play"
     """The other robots of a multi-robot scene (``agents8``): ``self_play`` drives every
     robot by the policy being trained and feeds every robot's transitions to the learner
-    (:class:`navkit.learned.multi_env.SelfPlayVecEnv`; SAC with one-step returns, the
-    ``n_envs`` scenes in this process); ``straight``: robot 0 is the learner's, the others
+    (:class:`navkit.learned.multi_env.SelfPlayVecEnv`, the ``n_envs`` scenes in this
+    process; SAC with one-step returns, PPO and PSD with the rollout mask of
+    :mod:`navkit.learned.ppo_selfplay`); ``straight``: robot 0 is the learner's, the others
     follow straight lines to their goals. Only used when a stage samples such a family."""
 
     def __post_init__(self) -> None:
@@ -315,7 +316,7 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
         )
     # every family a run samples or evaluates must suit the environment (self-play drives
     # the scenes of several robots: any family)
-    self_play = run.peers == "self_play" and sac is not None
+    self_play = run.peers == "self_play"
     for key, fams, weights in [
         ("run.eval_families", run.eval_families, ()),
         *((f"run.curriculum.{st.name}", st.families, st.weights) for st in run.curriculum),
@@ -539,6 +540,7 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
         kw = policy_kwargs(n.features_dim, n.net_arch, True, n.channels)
         kw["net_arch"] = {"pi": list(n.net_arch), "vf": list(n.net_arch)}
         kw["log_std_init"] = cfg.ppo.log_std_init
+        extra = _rollout_buffer(cfg)
     else:
         assert cfg.sac is not None
         kw = policy_kwargs(n.features_dim, n.net_arch, cfg.sac.shared_encoder, n.channels)
@@ -556,7 +558,7 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
                 "replay_buffer_class": DictNStepReplayBuffer,
                 "replay_buffer_kwargs": {"n_steps": cfg.sac.n_steps, "gamma": cfg.sac.gamma},
             }
-    return model_class(cfg)(
+    model = model_class(cfg)(
         "MultiInputPolicy",
         env,
         **sb3_kwargs(cfg),
@@ -566,6 +568,30 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
         device="cpu",
         verbose=0,
     )
+    use_self_play_rollouts(model, cfg)
+    return model
+
+
+def _rollout_buffer(cfg: TrainConfig) -> dict[str, Any]:
+    """PPO/PSD: the rollout buffer class of ``cfg`` (self-play: the masked one of
+    :mod:`navkit.learned.ppo_selfplay`; else SB3's), for building and for loading a
+    checkpoint (which may come from a run with the other kind)."""
+    from stable_baselines3.common.buffers import DictRolloutBuffer
+
+    if not self_play_slots(cfg):
+        return {"rollout_buffer_class": DictRolloutBuffer}
+    from navkit.learned.ppo_selfplay import MaskedDictRolloutBuffer
+
+    return {"rollout_buffer_class": MaskedDictRolloutBuffer}
+
+
+def use_self_play_rollouts(model: Any, cfg: TrainConfig) -> None:
+    """PPO/PSD with self-play: collect masked rollouts (no-op otherwise)."""
+    if cfg.ppo is None or not self_play_slots(cfg):
+        return
+    from navkit.learned.ppo_selfplay import use_masked_rollouts
+
+    use_masked_rollouts(model)
 
 
 def sb3_kwargs(cfg: TrainConfig) -> dict[str, Any]:
@@ -589,6 +615,8 @@ def _load_overrides(cfg: TrainConfig) -> dict[str, Any]:
     kw = sb3_kwargs(cfg)
     for kept in ("buffer_size", "ent_coef") if cfg.sac is not None else ():
         kw.pop(kept)
+    if cfg.ppo is not None:
+        kw.update(_rollout_buffer(cfg))
     return kw
 
 
@@ -877,6 +905,7 @@ class Trainer:
                 )
                 if (ck / REPLAY_FILE).is_file():
                     model.load_replay_buffer(ck / REPLAY_FILE)
+                use_self_play_rollouts(model, cfg)
                 print(f"resumed from {ck} at {model.num_timesteps} env steps", flush=True)
             else:
                 model = build_model(cfg, venv)
