@@ -8,6 +8,12 @@ command, ``geometry_msgs/Twist`` (``cmd_vel``: speed and yaw rate) or, with
 front-wheel angle), and every path handed to the follower as ``nav_msgs/Path``
 (``local_plan``). The logic is :class:`navkit.ros.core.NavCore`; this module only moves
 messages. Parameters and frames: docs/ros2.md.
+
+Scan and odometry are taken as serialized bytes and read with numpy, and the command and the
+path are published as bytes (:mod:`navkit.ros.cdr`: microseconds where rclpy's message
+objects take 0.1 ms per odometry and over 1 ms per path), once :func:`wire_format_matches`
+has checked those encoders and decoders against rclpy's serializer; where they differ the
+node uses message objects.
 """
 
 from __future__ import annotations
@@ -23,16 +29,18 @@ from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, qos_profile_sensor_data
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import LaserScan
 
 from navkit.config import ConfigError, NavkitError
-from navkit.ros import convert
+from navkit.ros import cdr, convert
 from navkit.ros.core import (
     FRAMES,
     TOPICS,
     NavCore,
     NodeConfig,
     ParameterError,
+    Scan,
     StepOutput,
     coerce_parameter,
     param_name,
@@ -55,6 +63,52 @@ def _parameter_of(message: str) -> str:
         elif field == "sensor_range":
             field = "max_range"
     return f"{field}{sep}{rest}"
+
+
+def wire_format_matches() -> bool:
+    """Whether :mod:`navkit.ros.cdr` writes and reads what rclpy's serializer does here (a
+    Path of 3 poses with a 5-character frame, whose first pose needs padding, a
+    TwistStamped, a Twist, a LaserScan and an Odometry; padding bytes are not compared:
+    rclpy leaves them unset)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from navkit.robot import RobotState
+
+    try:
+        poses = np.array([[1.5, -2.25, 0.3], [1.75, -2.0, -3.1], [2.0, -1.5, 1e-3]])
+        path = convert.path_msg(poses, 12.345678901, "odom1")
+        own = cdr.encode_path(poses, 12.345678901, "odom1")
+        ok = len(own) == len(serialize_message(path)) and deserialize_message(own, Path) == path
+        cmd = convert.steering_msg(0.4, -0.2, 3.5, "base")
+        own = cdr.encode_twist_stamped(0.4, -0.2, 3.5, "base")
+        ok = ok and deserialize_message(own, TwistStamped) == cmd
+        ok = ok and serialize_message(convert.twist_msg(0.4, 0.3, 0.25)) == cdr.encode_twist(
+            0.4, 0.3, 0.25
+        )
+        angles = np.linspace(-1.5, 1.5, 7)
+        scan_bytes = serialize_message(
+            convert.scan_msg(np.array([0.5, 1, 2, 4, 5, np.inf, 0.1]), angles, 4.0, 7.25, "l")
+        )
+        ref = convert.scan_from_msg(deserialize_message(scan_bytes, LaserScan))
+        got = cdr.decode_scan(scan_bytes)
+        ok = ok and got is not None and np.array_equal(got[0], ref.ranges)
+        ok = (
+            ok
+            and got is not None
+            and got[1:]
+            == (
+                ref.angle_min,
+                ref.angle_increment,
+                ref.range_min,
+                ref.range_max,
+                ref.stamp,
+            )
+        )
+        odom = convert.odom_msg(RobotState(1.5, -2.0, 2.5, 0.3, 0.1), 0.25, 9.5, "od", "base")
+        ok = ok and cdr.decode_odom(serialize_message(odom)) == convert.odom_fields(odom)
+    except Exception:  # any surprise of another middleware: use message objects
+        return False
+    return bool(ok)
 
 
 EXECUTORS = ("events", "single")
@@ -120,8 +174,13 @@ class NavkitNode(Node):
         self.wheelbase = self.core.robot.wheelbase
         reliable = QoSProfile(depth=10)
         t = self.topics
-        self.create_subscription(LaserScan, t["scan_topic"], self._on_scan, qos_profile_sensor_data)
-        self.create_subscription(Odometry, t["odom_topic"], self._on_odom, qos_profile_sensor_data)
+        self.wire = wire_format_matches()
+        """Scan and odometry read, command and path written as bytes (:mod:`navkit.ros.cdr`);
+        False: as rclpy's message objects."""
+        sensors = qos_profile_sensor_data
+        raw = self.wire
+        self.create_subscription(LaserScan, t["scan_topic"], self._on_scan, sensors, raw=raw)
+        self.create_subscription(Odometry, t["odom_topic"], self._on_odom, sensors, raw=raw)
         self.create_subscription(PoseStamped, t["goal_topic"], self._on_goal, reliable)
         self.create_subscription(Path, t["route_topic"], self._on_route, reliable)
         msg_type = Twist if self.config.command_type == "twist" else TwistStamped
@@ -155,16 +214,27 @@ class NavkitNode(Node):
         )
 
     # -- inputs ----------------------------------------------------------------------------
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg: Odometry | bytes) -> None:
         t0 = time.perf_counter()
-        self.core.set_odom(*convert.odom_fields(msg))
+        odom = cdr.decode_odom(msg) if isinstance(msg, bytes) else None
+        if odom is None:
+            if isinstance(msg, bytes):  # another representation: rclpy reads it
+                msg = deserialize_message(msg, Odometry)
+            odom = convert.odom_fields(msg)
+        self.core.set_odom(*odom)
         self._conv += time.perf_counter() - t0
         if self._pending is not None:
             self._try_scan_step()
 
-    def _on_scan(self, msg: LaserScan) -> None:
+    def _on_scan(self, msg: LaserScan | bytes) -> None:
         t0 = time.perf_counter()
-        scan = convert.scan_from_msg(msg)
+        fields_ = cdr.decode_scan(msg) if isinstance(msg, bytes) else None
+        if fields_ is not None:
+            scan = Scan(*fields_)
+        else:
+            if isinstance(msg, bytes):
+                msg = deserialize_message(msg, LaserScan)
+            scan = convert.scan_from_msg(msg)
         self.core.set_scan(scan)
         self._conv += time.perf_counter() - t0
         if self.config.trigger == "scan":
@@ -212,16 +282,36 @@ class NavkitNode(Node):
         if self.core.active:
             st = self.core.state
             now = convert.stamp_to_sec(self.get_clock().now().to_msg())
-            if self.config.command_type == "twist":
-                self.cmd_pub.publish(convert.twist_msg(0.0, st.delta, self.wheelbase))
-            else:
-                self.cmd_pub.publish(
-                    convert.steering_msg(0.0, st.delta, now, self.frames["base_frame"])
-                )
+            self._publish_command(0.0, st.delta, now)
             self.core.cancel()
             self.get_logger().info(f"{why}: stop command sent, goal dropped")
         else:
             self.get_logger().info(f"{why}: shutting down")
+
+    # -- outputs ---------------------------------------------------------------------------
+    def _publish_command(self, v: float, delta: float, now: float) -> None:
+        """The command: speed [m/s] and front-wheel angle [rad] at ``now`` [s]."""
+        twist = self.config.command_type == "twist"
+        if self.wire:
+            self.cmd_pub.publish(
+                cdr.encode_twist(v, delta, self.wheelbase)
+                if twist
+                else cdr.encode_twist_stamped(v, delta, now, self.frames["base_frame"])
+            )
+        else:
+            self.cmd_pub.publish(
+                convert.twist_msg(v, delta, self.wheelbase)
+                if twist
+                else convert.steering_msg(v, delta, now, self.frames["base_frame"])
+            )
+
+    def _publish_path(self, poses: np.ndarray, now: float) -> None:
+        """A path handed to the follower: poses (N, 3) [m, m, rad] in ``odom_frame``."""
+        frame = self.frames["odom_frame"]
+        if self.wire:
+            self.path_pub.publish(cdr.encode_path(poses, now, frame))
+        else:
+            self.path_pub.publish(convert.path_msg(poses, now, frame))
 
     # -- control ---------------------------------------------------------------------------
     def _on_timer(self) -> None:
@@ -236,19 +326,14 @@ class NavkitNode(Node):
             return
         if out is None:
             return
-        if self.config.command_type == "twist":
-            self.cmd_pub.publish(convert.twist_msg(out.v, out.delta, self.wheelbase))
-        else:
-            self.cmd_pub.publish(
-                convert.steering_msg(out.v, out.delta, now, self.frames["base_frame"])
-            )
+        self._publish_command(out.v, out.delta, now)
         t1 = time.perf_counter()
         own = t1 - t0 - out.plan_time + self._conv
         self._conv = 0.0
         path_time = 0.0
         if out.path is not None:
             # after the command: the robot is not kept waiting for the path's message
-            self.path_pub.publish(convert.path_msg(out.path, now, self.frames["odom_frame"]))
+            self._publish_path(out.path, now)
             path_time = time.perf_counter() - t1
         self.timings.append((own, out.plan_time, path_time))
         self.last = out
