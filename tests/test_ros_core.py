@@ -140,6 +140,28 @@ def test_bad_returns_count_as_no_return():
     assert np.isfinite(obs.laser).all()
 
 
+def test_a_scan_of_other_beams_after_navkits_uses_its_own_angles():
+    # the beam angles are kept while the scan's geometry stays; another laser's scan (here
+    # 8 beams from -0.7 rad) after a navkit-shaped one is drawn from its own angles, and
+    # one obstacle per distinct cell (each return in its own 5 cm cell here)
+    core = NavCore(NodeConfig())
+    core.set_odom(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    nav = core.sensor.beam_angles
+    core.set_scan(Scan(np.full(len(nav), 2.0), float(nav[0]), float(nav[1] - nav[0]), 0, 4, 0))
+    np.testing.assert_array_equal(core.observe(0.0, False, None).laser_angles, nav)
+    r = np.array([1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    core.set_scan(Scan(r, -0.7, 0.2, 0.0, 4.0, 0.1))
+    obs = core.observe(0.1, False, None)
+    np.testing.assert_allclose(obs.laser_angles, -0.7 + 0.2 * np.arange(8))
+    off = core.robot.center_offset
+    a = -0.7 + 0.2 * np.arange(8)
+    cells = np.floor(np.c_[off + np.cos(a), np.sin(a)] / 0.05)
+    want = (np.unique(cells, axis=0) + 0.5) * 0.05
+    got = obs.circles[np.lexsort(obs.circles[:, 1::-1].T), :2]
+    np.testing.assert_allclose(got, want, atol=1e-12)
+    assert len(obs.circles) == 8
+
+
 def test_steering_is_estimated_from_the_yaw_rate_and_held_at_standstill():
     core = NavCore(NodeConfig())
     wb = core.robot.wheelbase

@@ -296,6 +296,7 @@ class NavCore:
         self.odom_stamp: float | None = None
         self.scan: Scan | None = None
         self._scan_cache: dict[str, Any] = {}
+        self._beam_cache: tuple[Any, ...] | None = None
         self.goal: FloatArray | None = None
         self.route: FloatArray | None = None
         """Route poses (N, 3) of the current goal, None without one."""
@@ -350,6 +351,20 @@ class NavCore:
         self.goal = None
 
     # -- observation -----------------------------------------------------------------------
+    def _beams(self, n: int, angle_min: float, angle_increment: float) -> tuple[Any, ...]:
+        """Beam angles of a scan's geometry (snapped to navkit's own when within
+        ``ANGLE_SNAP``) with their cosines and sines; cached, as a laser keeps its geometry."""
+        key = (n, angle_min, angle_increment)
+        beams = self._beam_cache
+        if beams is None or beams[0] != key:
+            angles: FloatArray = angle_min + angle_increment * np.arange(n, dtype=float)
+            nav = self._nav_angles
+            if n == len(nav) and np.abs(angles - nav).max() <= ANGLE_SNAP:
+                angles = nav
+            beams = (key, angles, np.cos(angles), np.sin(angles))
+            self._beam_cache = beams
+        return beams[1:]
+
     def _points(self) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Clean ranges, beam angles, and the returns' (forward, left) [m] from the footprint
         centre, for the current scan (cached per scan)."""
@@ -360,20 +375,16 @@ class NavCore:
         assert sc is not None
         mr = self.sensor.max_range
         r = np.asarray(sc.ranges, dtype=float)
-        n = len(r)
-        angles: FloatArray = sc.angle_min + sc.angle_increment * np.arange(n, dtype=float)
-        nav = self._nav_angles
-        if n == len(nav) and np.abs(angles - nav).max() <= ANGLE_SNAP:
-            angles = nav
+        angles, cos_all, sin_all = self._beams(len(r), sc.angle_min, sc.angle_increment)
         lo = max(sc.range_min, 0.0)
         hi = min(sc.range_max, mr) if sc.range_max > 0 else mr
-        bad = ~np.isfinite(r) | (r < lo) | (r >= hi)
-        ranges: FloatArray = np.where(bad, mr, np.minimum(r, mr))
-        hit = ranges < mr
+        # a return: within [lo, hi) (NaN and infinite ranges compare False: no return)
+        ok = (r >= lo) & (r < hi)
+        ranges: FloatArray = np.where(ok, r, mr)
         cfg = self.config
-        ca: FloatArray = np.cos(angles[hit])
-        sa: FloatArray = np.sin(angles[hit])
-        rh: FloatArray = ranges[hit]
+        ca: FloatArray = cos_all[ok]
+        sa: FloatArray = sin_all[ok]
+        rh: FloatArray = r[ok]
         if cfg.laser_yaw == 0.0:
             fwd = rh * ca + cfg.laser_x
             left = rh * sa + cfg.laser_y
@@ -423,7 +434,11 @@ class NavCore:
         # remember obstacles, TEB and OMPL, keep a bounded set)
         kx = np.floor(x / cell).astype(np.int64)
         ky = np.floor(y / cell).astype(np.int64)
-        cells = np.unique((kx << 32) + (ky & 0xFFFFFFFF))
+        keys = np.sort((kx << 32) + (ky & 0xFFFFFFFF))
+        first = np.empty(len(keys), dtype=bool)
+        first[0] = True
+        np.not_equal(keys[1:], keys[:-1], out=first[1:])
+        cells = keys[first]  # np.unique's result, without its checks
         out = np.zeros((len(cells), 3))
         out[:, 0] = ((cells >> 32) + 0.5) * cell
         out[:, 1] = (((cells & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000 + 0.5) * cell
