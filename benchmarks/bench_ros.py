@@ -11,7 +11,8 @@ For each planner, episodes of navkit's simulator are driven twice on the same sc
   the command's publication, and both DDS hops with the executor's dispatch. ``node own`` is
   the node's part without the transport. The first step of each goal (planner and follower
   reset, the first plan) and the path message (published after the command) are reported
-  apart.
+  apart; ``path included`` is the same steps with the path's publication left in (what a
+  robot in the node's own process waits: its command callback runs after the node's).
 
 Without the ``navkit[ros]`` extra only the node's core (observation and follower, no
 messages) is measured and the ROS part is reported as skipped.
@@ -95,6 +96,7 @@ def over_ros(planner: str, family: str, seeds: range, ctx, executor: str) -> dic
         "own": [],
         "plan": [],
         "path": [],
+        "with_path": [],
         "first": [],
     }
     for seed in seeds:
@@ -125,6 +127,7 @@ def over_ros(planner: str, family: str, seeds: range, ctx, executor: str) -> dic
                 res["path"].append(path)
             if plan > 0:
                 res["added_plan"].append(added)
+                res["with_path"].append(lat - plan)
                 res["plan"].append(plan)
     return res
 
@@ -169,6 +172,7 @@ def main() -> None:
                 print(f"  node adds, every step       {_stats(r['added_all'])}")
                 print(f"  node's own work (no DDS)    {_stats(r['own'])}")
                 print(f"  path message, after the cmd {_stats(r['path'])}")
+                print(f"  node adds, path included    {_stats(r['with_path'])}")
                 print(f"  first step of a goal (reset) {_stats(r['first'])}")
                 if r["added_plan"]:
                     worst = max(worst, float(np.percentile(r["added_plan"], 95)))

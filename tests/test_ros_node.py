@@ -285,3 +285,145 @@ def test_navkit_ros_process_drives_the_robot_and_stops_on_sigterm(context):
     assert (r.outcome, r.time) == (m["outcome"], pytest.approx(m["time"], abs=1e-9))
     assert proc.returncode == 0, out
     assert "SIGTERM" in out and "Traceback" not in out
+
+
+@pytest.mark.parametrize("frame", ["", "odom", "map12", "odom_frame"])
+def test_wire_encoders_and_decoders_equal_rclpys_messages(context, frame):
+    # navkit.ros.cdr against rclpy's own serializer: what it writes reads back as the message
+    # convert builds (the same length; padding bytes are left unset by rclpy, so not compared)
+    import struct
+
+    import numpy as np
+    from geometry_msgs.msg import TwistStamped
+    from nav_msgs.msg import Odometry, Path
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import LaserScan
+
+    from navkit.robot import RobotState
+    from navkit.ros import cdr, convert
+
+    rng = np.random.default_rng(len(frame))
+    for n in (0, 1, 2, 5):
+        for t in (0.0, 12.3, 1e5 + 0.123456789):
+            poses = rng.normal(size=(n, 3)) * 5
+            want = convert.path_msg(poses, t, frame)
+            got = cdr.encode_path(poses, t, frame)
+            assert len(got) == len(serialize_message(want))
+            assert deserialize_message(got, Path) == want
+    want_ts = convert.steering_msg(0.3, -0.2, 5.5, frame)
+    assert deserialize_message(cdr.encode_twist_stamped(0.3, -0.2, 5.5, frame), TwistStamped) == (
+        want_ts
+    )
+    assert cdr.encode_twist(0.3, 0.2, 0.25) == serialize_message(convert.twist_msg(0.3, 0.2, 0.25))
+
+    r = rng.random(180) * 5
+    r[[3, 50]] = np.nan
+    r[[7, 90]] = np.inf
+    data = serialize_message(convert.scan_msg(r, np.linspace(-1.5, 1.5, 180), 4.0, 7.25, frame))
+    ref = convert.scan_from_msg(deserialize_message(data, LaserScan))
+    got_scan = cdr.decode_scan(data)
+    assert got_scan is not None
+    np.testing.assert_array_equal(got_scan[0], ref.ranges)
+    assert got_scan[1:] == (
+        ref.angle_min,
+        ref.angle_increment,
+        ref.range_min,
+        ref.range_max,
+        ref.stamp,
+    )
+    for child in ("", "base_link"):
+        odom = convert.odom_msg(RobotState(*rng.normal(size=5)), 0.2, 3.3, frame, child)
+        data = serialize_message(odom)
+        assert cdr.decode_odom(data) == convert.odom_fields(deserialize_message(data, Odometry))
+
+    # big endian (CDR_BE) reads the same; other representations and cut-short data: None
+    fb = frame.encode() + b"\0"
+    pad = b"\0" * (-len(fb) % 4)
+    body = struct.pack(">iII", 7, 250_000_000, len(fb)) + fb + pad
+    body += struct.pack(">7f", -1.5, 1.5, 0.5, 0.0, 0.1, 0.0, 4.0) + struct.pack(">I3f", 3, 1, 2, 3)
+    be = cdr.decode_scan(b"\x00\x00\x00\x00" + body + struct.pack(">I", 0))
+    assert be is not None
+    np.testing.assert_array_equal(be[0], [1.0, 2.0, 3.0])
+    assert be[1:] == (-1.5, 0.5, 0.0, 4.0, 7.25)
+    assert cdr.decode_scan(b"\x00\x07\x00\x00" + body) is None
+    assert cdr.decode_scan(data[:40]) is None
+    assert cdr.decode_odom(data[:100]) is None
+
+
+def _path_episode(context, monkeypatch, wire: bool, steps: int):
+    """PathRL on static16 seed 1 for ``steps`` control steps over shared memory, with a
+    listener on ``local_plan``: (node outputs with their stamps, Paths received, the order of
+    the node's publications)."""
+    from nav_msgs.msg import Path
+
+    from navkit.ros import node as node_mod
+    from navkit.ros.node import NavkitNode, make_executor
+    from navkit.ros.sim_bridge import SimRobotNode, drive_lockstep
+
+    if not wire:
+        monkeypatch.setattr(node_mod, "wire_format_matches", lambda: False)
+    sc = resolve_scenario("static16", 1)
+    nav = NavkitNode({"planner": "pathrl", "trigger": "scan", "seed": 1}, context=context)
+    assert nav.wire is wire
+    robot = SimRobotNode(sc, 1, "twist", context=context)
+    received = []
+    robot.create_subscription(Path, "local_plan", received.append, 10)
+    outputs = []
+    step = nav.core.step
+
+    def recording_step(now):
+        out = step(now)
+        outputs.append((now, out))
+        return out
+
+    nav.core.step = recording_step
+    order = []
+
+    class Recording:
+        def __init__(self, pub, name):
+            self.pub, self.name = pub, name
+
+        def publish(self, msg):
+            order.append((self.name, len(outputs)))
+            self.pub.publish(msg)
+
+    nav.cmd_pub = Recording(nav.cmd_pub, "cmd")
+    nav.path_pub = Recording(nav.path_pub, "path")
+    ex = make_executor(context)
+    ex.add_node(nav)
+    ex.add_node(robot)
+    try:
+        drive_lockstep(ex, robot, max_steps=steps)
+        deadline = time.monotonic() + 2.0
+        n_paths = sum(1 for _, out in outputs if out is not None and out.path is not None)
+        while len(received) < n_paths and time.monotonic() < deadline:
+            ex.spin_once(timeout_sec=0.05)
+    finally:
+        ex.shutdown()
+        nav.core.close()
+        nav.destroy_node()
+        robot.destroy_node()
+    return outputs, received, order
+
+
+@pytest.mark.parametrize("wire", [True, False], ids=["bytes", "message-objects"])
+def test_published_path_is_the_planned_path_sent_after_the_command(context, monkeypatch, wire):
+    import numpy as np
+
+    from navkit.ros import convert
+
+    outputs, received, order = _path_episode(context, monkeypatch, wire, steps=40)
+    planned = [(now, out.path) for now, out in outputs if out is not None and out.path is not None]
+    assert len(planned) >= 2  # PathRL plans again within 4 s
+    assert len(received) == len(planned)
+    for (now, poses), msg in zip(planned, received, strict=True):
+        # pose for pose, as convert builds it from the planned poses
+        assert msg == convert.path_msg(poses, now, "odom")
+        np.testing.assert_allclose([p.pose.position.x for p in msg.poses], poses[:, 0])
+    # each step publishes its command, then (when it planned) its path: never a path first
+    steps_with_cmd = [k for name, k in order if name == "cmd"]
+    for name, k in order:
+        if name == "path":
+            assert k in steps_with_cmd
+            assert order.index(("cmd", k)) < order.index(("path", k))
+    assert len(steps_with_cmd) == len(set(steps_with_cmd)) >= 40  # one command a step
