@@ -2,11 +2,14 @@
 that made no transition.
 
 :class:`navkit.learned.multi_env.SelfPlayVecEnv` gives every robot of a scene an env slot;
-PPO's rollout then holds ``n_steps`` x (scenes x slots) slot-steps, one batched policy
-forward per step over all slots. A slot-step makes a robot transition when its robot
-decided at that step (``info["transition"]``); the others (a robot that has ended while
-its scene goes on, the unused slots of a scene with fewer robots than slots) carry blank
-observations and must not be learned from. :class:`MaskedDictRolloutBuffer` keeps that mask:
+PPO's rollout then holds ``n_steps`` x (scenes x slots) slot-steps. A slot-step makes a
+robot transition when its robot decided at that step (``info["transition"]``); the others
+(a robot that has ended while its scene goes on, the unused slots of a scene with fewer
+robots than slots) carry blank observations and must not be learned from. Each step runs
+one batched policy forward over the slots whose robot decides (``SelfPlayVecEnv.deciding``),
+the other slots get zero actions, values and log-probabilities, so a one-robot scene in the
+slots of a multi-robot run draws the same actions (the same random numbers) as the
+single-robot PPO. :class:`MaskedDictRolloutBuffer` keeps the mask:
 
 * **Advantages** (GAE) run over each slot's transitions only. A masked step leaves the
   recursion untouched (its advantage and return are 0 and the value and advantage carried
@@ -132,15 +135,49 @@ class MaskedDictRolloutBuffer(DictRolloutBuffer):
             start += batch_size
 
 
-def _check_decision(infos: list[dict[str, Any]], actions: np.ndarray) -> None:
-    for k, info in enumerate(infos):
-        dec = info.get("decision_action")
-        if info.get("transition") and dec is not None and not np.array_equal(dec, actions[k]):
-            raise ConfigError(
-                f"PPO self-play: slot {k}'s transition was decided before this step (a "
-                "path action lasting several steps); PPO's rollouts need every robot to "
-                "decide at every step (the velocity action)"
-            )
+def _live(env: Any) -> np.ndarray | None:
+    """The slots whose robot decides at the next step (``SelfPlayVecEnv.deciding``), or
+    None for an env without the flag (every slot decides)."""
+    deciding = getattr(env, "deciding", None)
+    return None if deciding is None else np.array(deciding, dtype=bool)
+
+
+def _forward(model: Any, obs: dict[str, np.ndarray], live: np.ndarray | None) -> Any:
+    """Actions, values and log-probabilities of every slot from one batched forward over
+    the ``live`` slots (every slot: SB3's forward); the other slots get zeros (masked)."""
+    if live is None or live.all():
+        with th.no_grad():
+            actions, values, log_probs = model.policy(obs_as_tensor(obs, model.device))
+        return actions.cpu().numpy(), values, log_probs
+    n = len(live)
+    idx = np.flatnonzero(live)
+    actions = np.zeros((n, *model.action_space.shape), dtype=np.float32)
+    values = th.zeros((n, 1))
+    log_probs = th.zeros(n)
+    if len(idx):
+        sub = {k: v[idx] for k, v in obs.items()}
+        with th.no_grad():
+            a, v, lp = model.policy(obs_as_tensor(sub, model.device))
+        rows = th.as_tensor(idx)
+        actions[idx] = a.cpu().numpy()
+        values[rows] = v
+        log_probs[rows] = lp
+    return actions, values, log_probs
+
+
+def _last_values(model: Any, obs: dict[str, np.ndarray], live: np.ndarray | None) -> th.Tensor:
+    """Values of the slots' current observations for the rollout-end bootstrap (the live
+    slots, in one forward; the others 0: their last transition was ``done``)."""
+    if live is None or live.all():
+        with th.no_grad():
+            return model.policy.predict_values(obs_as_tensor(obs, model.device))
+    values = th.zeros((len(live), 1))
+    idx = np.flatnonzero(live)
+    if len(idx):
+        with th.no_grad():
+            sub = obs_as_tensor({k: v[idx] for k, v in obs.items()}, model.device)
+            values[th.as_tensor(idx)] = model.policy.predict_values(sub)
+    return values
 
 
 def collect_masked_rollouts(
@@ -152,7 +189,9 @@ def collect_masked_rollouts(
 ) -> bool:
     """SB3's ``OnPolicyAlgorithm.collect_rollouts`` (stable-baselines3 2.x, Box actions, no
     gSDE) with each step's ``info["transition"]`` stored as the buffer's mask (absent:
-    True)."""
+    True) and the policy run over the slots whose robot decides (``env.deciding``; every
+    slot when the env has no such flag, or all decide: SB3's forward). A transition of a
+    slot that did not decide at its step (a path action) is refused."""
     assert model._last_obs is not None, "No previous observation was provided"
     model.policy.set_training_mode(False)
     n_steps = 0
@@ -161,10 +200,8 @@ def collect_masked_rollouts(
     new_obs: Any = None
     dones: np.ndarray = np.zeros(env.num_envs, dtype=bool)
     while n_steps < n_rollout_steps:
-        with th.no_grad():
-            obs_tensor = obs_as_tensor(model._last_obs, model.device)
-            actions, values, log_probs = model.policy(obs_tensor)
-        actions = actions.cpu().numpy()
+        live = _live(env)
+        actions, values, log_probs = _forward(model, model._last_obs, live)
         clipped_actions = actions
         if isinstance(model.action_space, spaces.Box):
             if model.policy.squash_output:
@@ -172,8 +209,14 @@ def collect_masked_rollouts(
             else:
                 clipped_actions = np.clip(actions, model.action_space.low, model.action_space.high)
         new_obs, rewards, dones, infos = env.step(clipped_actions)
-        _check_decision(infos, clipped_actions)
         mask = np.array([bool(info.get("transition", True)) for info in infos])
+        if live is not None and (mask & ~live).any():
+            k = int(np.flatnonzero(mask & ~live)[0])
+            raise ConfigError(
+                f"PPO self-play: slot {k} made a transition at a step it did not decide "
+                "(a path action lasting several steps); PPO's rollouts need every robot to "
+                "decide at every step (the velocity action)"
+            )
         model.num_timesteps += env.num_envs
         callback.update_locals(locals())
         if not callback.on_step():
@@ -202,8 +245,7 @@ def collect_masked_rollouts(
         )
         model._last_obs = new_obs
         model._last_episode_starts = dones
-    with th.no_grad():
-        values = model.policy.predict_values(obs_as_tensor(new_obs, model.device))
+    values = _last_values(model, new_obs, _live(env))
     rollout_buffer.compute_returns_and_advantage(last_values=values, dones=dones)
     callback.update_locals(locals())
     callback.on_rollout_end()

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch as th
 from gymnasium import spaces
+from navkit.learned import ppo_selfplay
 from navkit.learned.multi_env import MultiRobotEnv, SelfPlayVecEnv
 from navkit.learned.networks import policy_kwargs
 from navkit.learned.ppo_selfplay import MaskedDictRolloutBuffer, use_masked_rollouts
@@ -185,8 +186,8 @@ def test_masked_steps_have_no_effect_on_the_update() -> None:
     buf = model.rollout_buffer
     masks = buf.masks.copy()
     assert 0 < buf.transitions < masks.size and not masks[:, 9:].any()  # static4: slot 8 only
-    with th.no_grad():
-        last = model.policy.predict_values(model.policy.obs_to_tensor(model._last_obs)[0])
+    # the collector's rollout-end values (one forward over the live slots)
+    last = ppo_selfplay._last_values(model, model._last_obs, ppo_selfplay._live(model.env))
     dones = model._last_episode_starts.copy()
     state = (
         copy.deepcopy(model.policy.state_dict()),
@@ -281,22 +282,41 @@ def test_one_robot_scene_in_self_play_slots_equals_the_velocity_env() -> None:
     assert ends >= 2
 
 
-def test_one_slot_self_play_ppo_is_sb3_ppo() -> None:
-    """One-robot scenes in one slot each: the masked collector and buffer train exactly as
-    SB3's PPO on a DummyVecEnv of the single-robot env (same rollouts, same parameters)."""
+class _CountTransitions:
+    """The trainer's self-play count: env steps are robot transitions."""
+
+    def __new__(cls) -> Any:
+        from stable_baselines3.common.callbacks import BaseCallback
+
+        class Count(BaseCallback):
+            def _on_step(self) -> bool:
+                infos = self.locals["infos"]
+                made = sum(bool(i.get("transition", True)) for i in infos)
+                self.model.num_timesteps += made - len(infos)
+                return True
+
+        return Count()
+
+
+@pytest.mark.parametrize("scenes, slots", [(2, 1), (1, 8)])
+def test_one_robot_scenes_train_as_sb3_ppo(scenes: int, slots: int) -> None:
+    """One-robot scenes in self-play (one slot each, or in the 8 slots of a multi-robot
+    run): the masked collector and buffer train exactly as SB3's PPO on a DummyVecEnv of
+    the single-robot env, bit for bit: the learner's robot gets the same actions,
+    transitions, advantages and the same parameters after two updates."""
+    from stable_baselines3 import PPO
     from stable_baselines3.common.vec_env import DummyVecEnv
 
     cfg = build_config(
         "ppo",
         {
-            "run": {"seed": 2, "n_envs": 2, "peers": "straight"},
+            "run": {"seed": 2, "n_envs": scenes, "peers": "straight"},
             "env": {"families": ["static4"], "time_limit": 1.5, "reward_scale": 0.01},
             "network": {"features_dim": 32, "net_arch": [32], "channels": [4, 8, 8]},
             "ppo": {"n_steps": 20, "batch_size": 16, "n_epochs": 2},
         },
         "t.yaml",
     )
-    from stable_baselines3 import PPO
 
     def ppo(env: Any, masked: bool) -> Any:
         extra = {"rollout_buffer_class": MaskedDictRolloutBuffer} if masked else {}
@@ -311,18 +331,27 @@ def test_one_slot_self_play_ppo_is_sb3_ppo() -> None:
         )
         if masked:
             use_masked_rollouts(model)
-        model.learn(80)  # built and trained before the next model draws from the seeded RNGs
+        # built and trained before the next model draws from the seeded RNGs
+        model.learn(40 * scenes, callback=_CountTransitions())
         return model
 
-    ref = ppo(DummyVecEnv([lambda: VelocityEnv(cfg.env) for _ in range(2)]), False)
-    scenes = [MultiRobotEnv("velocity", cfg.env, ("static4",)) for _ in range(2)]
-    sp = ppo(SelfPlayVecEnv(scenes, 1), True)
-    assert ref.num_timesteps == sp.num_timesteps == 80
+    ref = ppo(DummyVecEnv([lambda: VelocityEnv(cfg.env) for _ in range(scenes)]), False)
+    envs = [MultiRobotEnv("velocity", cfg.env, ("static4",)) for _ in range(scenes)]
+    sp = ppo(SelfPlayVecEnv(envs, slots), True)
+    assert ref.num_timesteps == sp.num_timesteps == 40 * scenes
     rb, sb = ref.rollout_buffer, sp.rollout_buffer
-    assert sb.transitions == sb.masks.size
-    assert ref.rollout_buffer.episode_starts.any()  # episodes ended inside the rollouts
-    for name in ("actions", "rewards", "advantages", "returns"):
-        assert np.array_equal(getattr(rb, name), getattr(sb, name)), name
+    assert rb.episode_starts.any()  # episodes ended inside the rollouts
+    mine = np.arange(scenes) * slots  # the learner's robot of each scene: slot 0
+    assert sb.masks[:, mine].all() and sb.transitions == 20 * scenes
+    assert np.array_equal(rb.rewards, sb.rewards[:, mine])  # (steps, envs)
+    for name in ("actions", "values", "log_probs", "advantages", "returns"):
+        # flattened by get(): (envs x steps) rows, env-major
+        a = getattr(rb, name).reshape(scenes, 20, -1)
+        b = getattr(sb, name).reshape(scenes * slots, 20, -1)[mine]
+        assert np.array_equal(a, b), name
+    for key in rb.observations:
+        a = rb.observations[key].reshape(scenes, 20, -1)
+        assert np.array_equal(a, sb.observations[key].reshape(scenes * slots, 20, -1)[mine])
     pr, ps = _params(ref), _params(sp)
     assert all(th.equal(pr[k], ps[k]) for k in pr)
 
