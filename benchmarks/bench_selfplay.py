@@ -15,6 +15,13 @@ learner's throughput in robot-transitions per second with 8 robots against 1 rob
    the ratio of the medians (issue target >= 4x); once with the learner updating, once
    with the policy acting only (the collection side: the environments and the batched
    forward).
+3. PPO and PSD self-play collection (``ppo/default``'s and ``psd/default``'s networks, one
+   agents8 scene of 8 slots, ``ppo.n_steps`` 64): per vectorised step of PPO's collector,
+   the ``SelfPlayVecEnv`` step alone and the whole collector step (the batched policy
+   forward over all 8 slots, the env step, the masked buffer's add), each divided by the
+   robot transitions the step made, median and p95 over steps (the policy update between
+   rollouts not counted; ``run.torch_threads`` 1, as the trainer collects); against one robot
+   alone on static16 (``peers: straight``, a DummyVecEnv of one env).
 """
 
 from __future__ import annotations
@@ -115,12 +122,90 @@ def throughput(
     return np.array(rates), (count.made - warmup) / max(count.steps, 1)
 
 
+def ppo_step_cost(algo: str, peers: str, steps: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """PPO/PSD collection, ms per robot transition of each vectorised step: the env step
+    alone and the whole collector step (forward, env step, buffer add); and the mean
+    transitions per step. ``peers="single"``: one robot alone on static16."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    cfg = load_plan("default", algo)[-1].config
+    fams = ("static16",) if peers == "single" else ("agents8",)
+    run = dataclasses.replace(
+        cfg.run,
+        peers="straight" if peers == "single" else "self_play",
+        n_envs=1,
+        vec="dummy",
+        seed=0,
+        curriculum=(Stage(name="s", families=fams),),
+    )
+    assert cfg.ppo is not None
+    ppo = dataclasses.replace(cfg.ppo, n_steps=64, batch_size=64, n_epochs=1)
+    cfg = dataclasses.replace(cfg, run=run, ppo=ppo)
+    assert (self_play_slots(cfg) == 8) == (peers == "self_play")
+    import torch
+
+    venv = make_vec_env(cfg, CurriculumTracker(cfg.curriculum), 0)
+    torch.set_num_threads(cfg.run.torch_threads)  # the trainer's collection threads (1)
+    model = build_model(cfg, venv)
+    env_ms: list[float] = []
+    step_ms: list[float] = []
+    made_steps: list[int] = []
+    wait = venv.step_wait
+    last_env = [0.0]
+
+    def timed_wait() -> Any:
+        t0 = time.perf_counter()
+        out = wait()
+        last_env[0] = time.perf_counter() - t0
+        return out
+
+    venv.step_wait = timed_wait
+
+    class Count(BaseCallback):
+        def _on_rollout_start(self) -> None:
+            self.mark: float | None = None
+
+        def _on_step(self) -> bool:
+            now = time.perf_counter()
+            infos: list[dict[str, Any]] = self.locals["infos"]
+            made = sum(bool(i.get("transition", True)) for i in infos)
+            if self.mark is not None and made:
+                step_ms.append((now - self.mark) * 1e3 / made)
+                env_ms.append(last_env[0] * 1e3 / made)
+                made_steps.append(made)
+            self.mark = now
+            return len(step_ms) < steps
+
+    model.learn(10**9, callback=Count(), log_interval=10**9)
+    venv.close()
+    return np.array(env_ms), np.array(step_ms), float(np.mean(made_steps))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--env-steps", type=int, default=300)
     ap.add_argument("--transitions", type=int, default=400, help="measured, per setting")
     ap.add_argument("--warmup", type=int, default=300, help="transitions before measuring")
+    ap.add_argument("--ppo-steps", type=int, default=300, help="PPO collector steps measured")
+    ap.add_argument("--only-ppo", action="store_true", help="only the PPO/PSD rows (3.)")
     args = ap.parse_args()
+    if not args.only_ppo:
+        sac_rows(args)
+    print("PPO/PSD self-play collection [ms per robot transition]")
+    for algo in ("ppo", "psd"):
+        for peers, label in (
+            ("single", "1 robot  (static16)"),
+            ("self_play", "8 robots (agents8) "),
+        ):
+            env_ms, step_ms, per_step = ppo_step_cost(algo, peers, args.ppo_steps)
+            print(f"  {algo:3s} {label} env step   {_stats(env_ms, 'ms')}")
+            print(
+                f"  {algo:3s} {label} collector {_stats(step_ms, 'ms')}  "
+                f"{per_step:.2f} transitions per step"
+            )
+
+
+def sac_rows(args: argparse.Namespace) -> None:
     for kind in ("path", "velocity"):
         print(
             f"MultiRobotEnv {kind:8s} agents8  {_stats(env_cost(kind, args.env_steps), 'ms')}"
