@@ -12,6 +12,11 @@ goal at the start of the path before last, of the last path, and now) or, for ch
 trained with ``frames: sensor``, the last three control steps. Actions are deterministic
 (the mean of SAC's squashed Gaussian).
 
+Batched planning (:meth:`navkit.planning.Planner.plan_batch`): copies of one loaded planner
+share a :meth:`~PathRLPlanner.batch_key`; the host runs one actor forward for all the robots
+that plan at the same step (:meth:`PathRLPlanner.act_batch`, bit-identical per robot to
+:meth:`PathRLPlanner.act`), and each robot's frames, shield and path stay its own.
+
 Checkpoints: a model folder of :mod:`navkit.learned.model_store` (``model.zip`` and
 ``metadata.json`` with the environment config the policy was trained with), named by the
 ``checkpoint`` option: empty for the shipped ``pathrl/default``, a shipped name
@@ -24,6 +29,8 @@ from __future__ import annotations
 
 import functools
 import math
+import uuid
+from collections.abc import Hashable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -177,6 +184,8 @@ class PathRLPlanner(Planner):
         self.planned_paths: list[tuple[float, FloatArray]] = []
         """(time [s], poses (N, 3)) of every path this planner produced in the episode."""
         self.actions: list[FloatArray] = []
+        self._policy_token = uuid.uuid4().hex
+        """Names this loaded policy; copies of the planner keep it (see :meth:`batch_key`)."""
 
     # -- checkpoint ----------------------------------------------------------------------
     def _load(self) -> None:
@@ -222,6 +231,19 @@ class PathRLPlanner(Planner):
             a = self.actor(t, deterministic=True)
         return np.asarray(a[0].numpy(), dtype=float)
 
+    def act_batch(self, policy_obs: list[dict[str, np.ndarray]]) -> FloatArray:
+        """:meth:`act` of every policy observation in one forward, ``(N, 3)``; row ``k`` is
+        bit-identical to ``act(policy_obs[k])``
+        (:func:`navkit.learned.velocity_planners.batch_invariant_forward`)."""
+        import torch
+        from navkit.learned.velocity_planners import batch_invariant_forward
+
+        n = len(policy_obs)
+        with torch.no_grad(), batch_invariant_forward(n):
+            t = {k: torch.as_tensor(np.stack([o[k] for o in policy_obs])) for k in policy_obs[0]}
+            a = self.actor(t, deterministic=True)
+        return np.asarray(a.numpy(), dtype=float).reshape(n, -1)
+
     # -- planner API ---------------------------------------------------------------------
     def _reset(self, ctx: PlannerContext) -> None:
         self._frames: FrameStack | None = None
@@ -237,7 +259,33 @@ class PathRLPlanner(Planner):
         changed (``no_escape``: depth 2 found clear paths but none with a clear next one)."""
         self._rng = np.random.default_rng(ctx.seed)
 
+    def batch_key(self) -> Hashable | None:
+        """Copies of one loaded policy (the planners never change its weights) plan together."""
+        return ("pathrl", self._policy_token)
+
     def _plan(self, obs: Observation) -> PlanResult:
+        policy_obs = self._policy_obs(obs)
+        return self._path_result(obs, policy_obs, self.act(policy_obs))
+
+    def _plan_batch(
+        self, planners: list[Planner], observations: list[Observation]
+    ) -> list[PlanResult]:
+        """Every planner's frames, one actor forward (this planner's actor), then every
+        planner's shield and path."""
+        peers = [p for p in planners if isinstance(p, PathRLPlanner)]
+        if len(peers) != len(planners):
+            raise TypeError("pathrl: plan_batch got a planner of another class")
+        if len(peers) == 1:
+            return [peers[0]._plan(observations[0])]
+        pobs = [p._policy_obs(o) for p, o in zip(peers, observations, strict=True)]
+        acts = self.act_batch(pobs)
+        return [
+            p._path_result(o, po, a.copy())
+            for p, o, po, a in zip(peers, observations, pobs, acts, strict=True)
+        ]
+
+    def _policy_obs(self, obs: Observation) -> dict[str, np.ndarray]:
+        """Push ``obs``'s frame into the history as training does; the policy observation."""
         if self._frames is None:
             cm, vec = self._frame(obs)
             self._frames = FrameStack(cm.shape[0], vec.size)
@@ -247,8 +295,12 @@ class PathRLPlanner(Planner):
         elif self._last_sensor_time != obs.time:
             self._frames.push(*self._frame(obs))
         self._last_sensor_time = obs.time
-        policy_obs = self._frames.observation()
-        a = self.act(policy_obs)
+        return self._frames.observation()
+
+    def _path_result(
+        self, obs: Observation, policy_obs: dict[str, np.ndarray], a: FloatArray
+    ) -> PlanResult:
+        """The (shielded) path of action ``a`` from the robot's pose."""
         if self.config.shield:
             a = self._shielded(obs, policy_obs, a)
         ctrl = self.env_config.control_points(a, obs.state.delta, self._robot)

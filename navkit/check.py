@@ -6,20 +6,31 @@
 2. resets on small scenarios and answers ``plan`` with a :class:`~navkit.planning.PlanResult`
    whose plan matches its kind (validated shapes, finite numbers);
 3. is deterministic: two runs of the same scenario and seed give identical trajectories;
-4. survives a short closed-loop episode, ending with a valid outcome.
+4. survives a short closed-loop episode, ending with a valid outcome;
+5. if it has a :meth:`~navkit.planning.Planner.batch_key`: ``plan_batch`` of two copies
+   gives exactly the plans their own ``plan`` calls give, over two steps.
 
 It raises :class:`PlannerCheckError` with the first violated rule.
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import numpy as np
 
 from navkit.config import NavkitError
-from navkit.planning import Follower, Planner, PlannerContext, PlanResult, PlanStatus
-from navkit.scenarios import make_scenario
+from navkit.planning import (
+    CommandPlan,
+    Follower,
+    PathPlan,
+    Planner,
+    PlannerContext,
+    PlanResult,
+    PlanStatus,
+)
+from navkit.scenarios import Scenario, make_scenario
 from navkit.sim import Simulation, run_episode
 
 
@@ -75,6 +86,49 @@ def check_planner(
             _fail(f"not deterministic: two runs of {fam} seed {seed} gave different trajectories")
         if not np.isfinite(a.states).all():
             _fail("the trajectory contains non-finite states")
+        _check_batch(p, sc, seed)
+
+
+def _same_plan(a: PlanResult, b: PlanResult) -> bool:
+    if a.status is not b.status or type(a.plan) is not type(b.plan):
+        return False
+    if isinstance(a.plan, CommandPlan) and isinstance(b.plan, CommandPlan):
+        return a.plan.v == b.plan.v and a.plan.delta == b.plan.delta
+    if isinstance(a.plan, PathPlan) and isinstance(b.plan, PathPlan):
+        ta, tb = a.plan.times, b.plan.times
+        return (
+            np.array_equal(a.plan.poses, b.plan.poses)
+            and (ta is None) == (tb is None)
+            and (ta is None or tb is None or np.array_equal(ta, tb))
+            and a.plan.speed == b.plan.speed
+            and a.plan.extension == b.plan.extension
+        )
+    return a.plan is None and b.plan is None
+
+
+def _check_batch(p: Planner, sc: Scenario, seed: int) -> None:
+    """A batchable planner: ``plan_batch`` of two copies equals their own ``plan`` calls."""
+    p.reset(PlannerContext(sc, sc.robot, 0, seed))
+    if p.batch_key() is None:
+        return
+    solo = [copy.deepcopy(p) for _ in range(2)]
+    batch = [copy.deepcopy(p) for _ in range(2)]
+    for q in solo + batch:
+        q.reset(PlannerContext(sc, sc.robot, 0, seed))
+    if any(q.batch_key() != batch[0].batch_key() for q in batch):
+        _fail("copies of one planner must have equal batch_key()")
+    sim = Simulation(sc, seed=seed)
+    for step in range(2):
+        obs = sim.observe(0, costmap=p.needs_costmap, oracle=p.oracle)
+        want = [q.plan(obs) for q in solo]
+        got = batch[0].plan_batch(batch, [obs, obs])
+        if len(got) != 2 or not all(_same_plan(g, w) for g, w in zip(got, want, strict=True)):
+            _fail(
+                f"plan_batch differs from plan at step {step}: batched planning must not "
+                "change results"
+            )
+        st = sim.robots[0].state
+        sim.step([(0.2, st.delta)])
 
 
 def check_follower(follower: Follower | str, seed: int = 0) -> None:

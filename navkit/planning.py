@@ -16,6 +16,13 @@ When the host calls :meth:`Planner.plan`:
 * ``kind == "path"`` planners: when there is no current path, when the follower has finished
   the current one, and every ``replan_period`` [s] if that is not ``None``; also when the
   planner's :meth:`Planner.wants_replan` hook says so (e.g. PathRL's safety interruption).
+
+Batched planning: in a multi-robot episode every robot has its own copy of the planner. A
+planner whose copies compute their plans with one shared model (the learned planners: one
+policy forward) returns a non-``None`` :meth:`Planner.batch_key`; the host then hands all the
+robots of equal key that plan at the same step to one :meth:`Planner.plan_batch` call
+(``_plan_batch`` does the work; by default one ``_plan`` per robot). A planner whose key is
+``None`` (the default) is always called one robot at a time.
 """
 
 from __future__ import annotations
@@ -24,6 +31,7 @@ import enum
 import math
 import time
 from abc import ABC, abstractmethod
+from collections.abc import Hashable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -202,6 +210,60 @@ class Planner(ABC):
     def wants_replan(self, obs: Observation) -> bool:
         """Hook: return True to be asked for a new path now (path planners only)."""
         return False
+
+    def batch_key(self) -> Hashable | None:
+        """Hook: a key shared by copies of this planner that can plan together.
+
+        Planners of one class with equal non-``None`` keys must give, through
+        :meth:`plan_batch` of any one of them, the results their own :meth:`plan` calls would
+        give (the learned planners: copies of one loaded policy, whose batched forward is
+        bit-identical to one forward per robot). The host asks once per episode, after
+        :meth:`reset`. ``None`` (the default): this planner is planned one robot at a time."""
+        return None
+
+    def plan_batch(
+        self, planners: Sequence[Planner], observations: Sequence[Observation]
+    ) -> list[PlanResult]:
+        """Plan for every ``planners[k]`` from ``observations[k]`` in one call (``self`` does
+        the shared work; every planner must have ``self``'s :meth:`batch_key`).
+
+        Times the call and validates each result as :meth:`plan` does. Latency: every
+        result's ``latency`` is the call's wall time divided by the number of planners (the
+        mean cost per robot; each robot waited the whole wall time), and ``info["batch_size"]``
+        is that number. Raises ``ValueError`` on mismatched inputs or a result list of the
+        wrong length."""
+        planners, observations = list(planners), list(observations)
+        if len(planners) != len(observations):
+            raise ValueError(
+                f"plan_batch: {len(planners)} planners but {len(observations)} observations"
+            )
+        key = self.batch_key()
+        if key is None or any(type(p) is not type(self) or p.batch_key() != key for p in planners):
+            raise ValueError(
+                f"plan_batch: every planner must be a {type(self).__name__} with this "
+                "planner's non-None batch_key()"
+            )
+        t0 = time.perf_counter()
+        try:
+            results = self._plan_batch(planners, observations)
+        finally:
+            wall = time.perf_counter() - t0
+        if not isinstance(results, list) or len(results) != len(planners):
+            got = len(results) if isinstance(results, list) else type(results).__name__
+            raise ValueError(f"_plan_batch returned {got} results for {len(planners)} planners")
+        out = []
+        for r in results:
+            r = validate_result(r, self.kind)
+            r.latency = wall / len(planners)
+            r.info["batch_size"] = len(planners)
+            out.append(r)
+        return out
+
+    def _plan_batch(
+        self, planners: list[Planner], observations: list[Observation]
+    ) -> list[PlanResult]:
+        """Hook: one result per planner; the default calls each planner's ``_plan``."""
+        return [p._plan(o) for p, o in zip(planners, observations, strict=True)]
 
     @abstractmethod
     def _reset(self, ctx: PlannerContext) -> None: ...

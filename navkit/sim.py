@@ -8,7 +8,10 @@ active robot, moves the agents and checks collisions and arrivals.
 :func:`run_episode` drives every robot of a scenario with a planner (copies of it, one per
 robot, so stateful planners do not share state; no communication between robots) and a
 follower, until each robot reaches its goal, collides or times out. It returns one
-:class:`Episode` per robot.
+:class:`Episode` per robot. Robots whose planners share a
+:meth:`~navkit.planning.Planner.batch_key` and plan at the same step are planned in one
+:meth:`~navkit.planning.Planner.plan_batch` call (one policy forward for the learned
+planners), with the same results as one call per robot.
 
 Collision rules: a robot collides when its footprint touches a static obstacle or wall
 (``collision_static``), a pedestrian disc (``collision_pedestrian``) or another robot's
@@ -32,6 +35,7 @@ import copy
 import enum
 import math
 import traceback
+from collections.abc import Hashable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -49,6 +53,7 @@ from navkit.planning import (
     PathPlan,
     Planner,
     PlannerContext,
+    PlanResult,
     PlanStatus,
 )
 from navkit.robot import AckermannRobot, RobotState
@@ -495,6 +500,7 @@ def run_episode(
     record_scene: bool = True,
     max_steps: int | None = None,
     route: str | None = None,
+    batch_planning: bool = True,
 ) -> list[Episode]:
     """Run every robot of ``scenario`` to its end; one :class:`Episode` per robot.
 
@@ -505,6 +511,19 @@ def run_episode(
     ``follower_id`` labels the episodes (default: the follower's registry spec, else its class
     name). ``route`` (``"auto"`` / ``"none"``)
     overrides the scene's ``route`` setting.
+
+    Every control step runs in three phases: (1) for each active robot, whether it plans
+    now and its observation (:func:`_plan_request`: no path, path finished, replan period,
+    ``wants_replan``); (2) the robots that plan now and whose planners share a
+    :meth:`~navkit.planning.Planner.batch_key` get one
+    :meth:`~navkit.planning.Planner.plan_batch` call per key (with ``batch_planning``, the
+    default, in scenes of several robots); (3) in robot order, the other planners' ``plan``
+    calls, then each robot's result and follower (:func:`_apply_plan`; a robot whose path is
+    used up mid-step plans again at once, alone). Batching changes no number: batched
+    planners return what their own calls would (the learned planners' forwards are
+    bit-identical per robot); only ``Episode.plan_latencies`` differ, a batched call giving
+    each of its robots the call's wall time divided by their number. A batched call that
+    raises ends every robot of its group with ``planner_error``.
     """
     if planner.kind == "path" and follower is None:
         raise ConfigError(
@@ -555,6 +574,7 @@ def run_episode(
                 )
             )
 
+    batch_keys: list[Hashable | None] = [None] * n
     for i in range(n):
         s = sim.robots[i].state
         states[i].append([s.x, s.y, s.theta, s.v, s.delta])
@@ -563,6 +583,8 @@ def run_episode(
             f = followers[i]
             if f is not None:
                 f.reset(scenario.robot)
+            if batch_planning and n > 1:
+                batch_keys[i] = planners[i].batch_key()
         except Exception:
             outcome[i] = Outcome.PLANNER_ERROR
             errors[i] = traceback.format_exc(limit=5)
@@ -583,13 +605,38 @@ def run_episode(
         if not any(sim.active):
             break
         cmds: list[tuple[float, float] | None] = [None] * n
+        # Phase 1: who plans this step, and from what observation.
+        wanted: dict[int, Observation] = {}
+        for i in range(n):
+            if not sim.active[i]:
+                continue
+            try:
+                obs = _plan_request(sim, i, planners[i], followers[i], tracked, last_plan_time)
+            except Exception:
+                outcome[i] = Outcome.PLANNER_ERROR
+                errors[i] = traceback.format_exc(limit=5)
+                sim.active[i] = False
+                continue
+            if obs is not None:
+                wanted[i] = obs
+        # Phase 2: one plan_batch call per group of planners sharing a batch key.
+        batched, batch_errors = _plan_groups(planners, batch_keys, wanted)
+        # Phase 3: the other planners one by one, then every robot's follower.
         for i in range(n):
             if not sim.active[i]:
                 continue
             p = planners[i]
             st = sim.robots[i].state
+            if i in batch_errors:
+                outcome[i] = Outcome.PLANNER_ERROR
+                errors[i] = batch_errors[i]
+                sim.active[i] = False
+                continue
             try:
-                cmd = _decide(
+                plan = batched.get(i)
+                if plan is None and i in wanted:
+                    plan = p.plan(wanted[i])
+                cmd = _apply_plan(
                     sim,
                     i,
                     p,
@@ -599,6 +646,7 @@ def run_episode(
                     plans[i],
                     latencies[i],
                     statuses[i],
+                    plan,
                 )
             except Exception:
                 outcome[i] = Outcome.PLANNER_ERROR
@@ -669,13 +717,65 @@ def _decide(
     latencies: list[float],
     statuses: dict[str, int],
 ) -> tuple[float, float] | None:
-    """One robot's command for this step (plans if due, then follows)."""
+    """One robot's command for this step (plans if due, then follows):
+    :func:`_plan_request`, ``planner.plan``, :func:`_apply_plan`."""
+    obs = _plan_request(sim, i, planner, follower, tracked, last_plan_time)
+    res = None if obs is None else planner.plan(obs)
+    return _apply_plan(
+        sim, i, planner, follower, tracked, last_plan_time, plans, latencies, statuses, res
+    )
+
+
+def _plan_request(
+    sim: Simulation,
+    i: int,
+    planner: Planner,
+    follower: Follower | None,
+    tracked: list[TrackedPath | None],
+    last_plan_time: list[float],
+) -> Observation | None:
+    """Robot ``i``'s observation to plan from when it plans this step, else None (the
+    robot's progress on its path is updated first). Command planners plan every step; path
+    planners when there is no path, the path is finished, the replan period is up or
+    ``wants_replan`` says so."""
     st = sim.robots[i].state
     tp = tracked[i]
     if tp is not None:
         tp.update(st.x, st.y)
     if planner.kind == "command":
-        res = planner.plan(sim.observe(i, planner.needs_costmap, planner.oracle))
+        return sim.observe(i, planner.needs_costmap, planner.oracle)
+    assert follower is not None
+    due = tp is None or tp.remaining <= follower_end_tolerance(follower)
+    if planner.replan_period is not None:
+        due = due or sim.time - last_plan_time[i] >= planner.replan_period - 1e-9
+    obs: Observation | None = None
+    if not due:
+        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+        due = planner.wants_replan(obs)
+    if not due:
+        return None
+    if obs is None:
+        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+    return obs
+
+
+def _apply_plan(
+    sim: Simulation,
+    i: int,
+    planner: Planner,
+    follower: Follower | None,
+    tracked: list[TrackedPath | None],
+    last_plan_time: list[float],
+    plans: list[tuple[float, FloatArray]],
+    latencies: list[float],
+    statuses: dict[str, int],
+    res: PlanResult | None,
+) -> tuple[float, float] | None:
+    """Record robot ``i``'s plan result ``res`` (None: it did not plan this step), hand a
+    new path to the follower, and return the command (None: brake)."""
+    st = sim.robots[i].state
+    if planner.kind == "command":
+        assert res is not None
         latencies.append(res.latency)
         statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
         traj = res.info.get("trajectory")
@@ -686,17 +786,8 @@ def _decide(
             return res.plan.v, res.plan.delta
         return None
     assert follower is not None
-    due = tp is None or tp.remaining <= follower_end_tolerance(follower)
-    if planner.replan_period is not None:
-        due = due or sim.time - last_plan_time[i] >= planner.replan_period - 1e-9
-    obs: Observation | None = None
-    if not due:
-        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
-        due = planner.wants_replan(obs)
-    if due:
-        if obs is None:
-            obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
-        res = planner.plan(obs)
+    tp = tracked[i]
+    if res is not None:
         latencies.append(res.latency)
         statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
         last_plan_time[i] = sim.time
@@ -726,6 +817,35 @@ def _decide(
             else (fc.v, fc.delta)
         )
     return fc.v, fc.delta
+
+
+def _plan_groups(
+    planners: list[Planner], keys: list[Hashable | None], wanted: dict[int, Observation]
+) -> tuple[dict[int, PlanResult], dict[int, str]]:
+    """One :meth:`Planner.plan_batch` call per group of two or more robots in ``wanted``
+    whose planners have one class and one non-None batch key (the group's first robot's
+    planner does the work). Returns the results, and the traceback of each robot of a group
+    whose call raised."""
+    groups: dict[tuple[type, Hashable], list[int]] = {}
+    for i in wanted:
+        k = keys[i]
+        if k is not None:
+            groups.setdefault((type(planners[i]), k), []).append(i)
+    results: dict[int, PlanResult] = {}
+    failed: dict[int, str] = {}
+    for members in groups.values():
+        if len(members) < 2:
+            continue
+        try:
+            out = planners[members[0]].plan_batch(
+                [planners[i] for i in members], [wanted[i] for i in members]
+            )
+        except Exception:
+            tb = traceback.format_exc(limit=5)
+            failed.update(dict.fromkeys(members, tb))
+            continue
+        results.update(zip(members, out, strict=True))
+    return results, failed
 
 
 def follower_end_tolerance(follower: Follower) -> float:
