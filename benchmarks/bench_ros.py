@@ -169,6 +169,8 @@ def main() -> None:
                 r = over_ros(planner, args.family, seeds, ctx, args.executor)
                 print(f"  node: its planning calls    {_stats(r['plan'])}")
                 print(f"  node adds, planning steps   {_stats(r['added_plan'])}")
+                over = int(np.sum(np.asarray(r["added_plan"]) > TARGET))
+                print(f"  planning steps over 2 ms    {over} of {len(r['added_plan'])}")
                 print(f"  node adds, every step       {_stats(r['added_all'])}")
                 print(f"  node's own work (no DDS)    {_stats(r['own'])}")
                 print(f"  path message, after the cmd {_stats(r['path'])}")
