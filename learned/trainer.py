@@ -327,7 +327,10 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
             else:
                 dataclasses.replace(env, families=tuple(fams), weights=tuple(weights))
         except ConfigError as e:
-            raise ConfigError(f"{where}: {key}: {e}") from None
+            hint = ""
+            if key != "run.eval_families" and "several robots" in str(e):
+                hint = " (run.peers: self_play trains on every robot of such a scene)"
+            raise ConfigError(f"{where}: {key}: {e}{hint}") from None
     cfg = TrainConfig(algo, run, env, network, sac, ppo)
     if sac is not None and sac.n_steps > 1 and self_play_slots(cfg):
         raise ConfigError(

@@ -362,8 +362,11 @@ def test_self_play_options() -> None:
         data = {**base, "env": {"pedestrian_map": algo == "psd"}}
         assert self_play_slots(build_config(algo, data, "t.yaml")) == 8
         straight = {**data, "run": {**base["run"], "peers": "straight"}}
-        with pytest.raises(ConfigError, match=r"run\.curriculum\.m: families: .*several robots"):
+        with pytest.raises(
+            ConfigError, match=r"run\.curriculum\.m: families: .*several robots"
+        ) as e:
             build_config(algo, straight, "t.yaml")
+        assert str(e.value).endswith("(run.peers: self_play trains on every robot of such a scene)")
         with pytest.raises(ConfigError, match=r"run\.eval_families: families: .*several robots"):
             build_config(algo, {**data, "run": {**base["run"], "eval_families": ["agents8"]}}, "t")
     # masked rollouts need every robot to decide every step: path scenes are refused
