@@ -161,7 +161,7 @@ def _cfg(algo: str = "ppo", seed: int = 4) -> TrainConfig:
     )
 
 
-def _mixed_model(cfg: TrainConfig) -> Any:
+def _mixed_model(cfg: TrainConfig, callback: Any = None) -> Any:
     """A self-play PPO model on one agents8 scene and one static4 scene (7 unused slots),
     time limit 2 s (robots end within a rollout), with one rollout collected."""
     from stable_baselines3.common.logger import configure
@@ -169,7 +169,7 @@ def _mixed_model(cfg: TrainConfig) -> Any:
     scenes = [MultiRobotEnv("velocity", cfg.env, (f,)) for f in ("agents8", "static4")]
     model = build_model(cfg, SelfPlayVecEnv(scenes, 8))
     model.set_logger(configure(None, []))
-    _, callback = model._setup_learn(10**6, callback=None)
+    _, callback = model._setup_learn(10**6, callback=callback)
     assert model.collect_rollouts(model.env, callback, model.rollout_buffer, model.n_steps)
     return model
 
@@ -227,6 +227,50 @@ def test_masked_steps_have_no_effect_on_the_update() -> None:
     moved.compute_returns_and_advantage(last, dones)
     changed = update(moved)
     assert any(not th.equal(before[n], changed[n]) for n in before)
+
+
+def test_bootstraps_at_time_outs_and_at_the_rollout_end() -> None:
+    """A robot's time-out: its reward plus gamma V(terminal observation), and the recursion
+    cut there; a robot still running at the rollout end: bootstrapped with the value of its
+    current observation; a robot that ended: cut at its last transition."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    steps: list[tuple[np.ndarray, list[dict[str, Any]]]] = []
+
+    class Record(BaseCallback):
+        def _on_step(self) -> bool:  # before the collector adds the time-out bootstrap
+            steps.append((np.array(self.locals["rewards"]), list(self.locals["infos"])))
+            return True
+
+    model = _mixed_model(_cfg(), Record())
+    buf = model.rollout_buffer
+    gamma = model.gamma
+    timeouts = 0
+    for t, (raw, infos) in enumerate(steps):
+        for k, info in enumerate(infos):
+            assert info["transition"] == buf.masks[t, k]
+            if not info.get("TimeLimit.truncated"):
+                continue
+            timeouts += 1
+            term = model.policy.obs_to_tensor(info["terminal_observation"])[0]
+            with th.no_grad():
+                v_term = model.policy.predict_values(term)[0]
+            want = np.float32(raw[k]) + np.float32(gamma * v_term.item())
+            assert buf.rewards[t, k] == pytest.approx(want, abs=1e-6)
+            assert buf.advantages[t, k] == buf.rewards[t, k] - buf.values[t, k]  # cut
+    assert timeouts >= 2  # the agents8 robots still running at 2 s, the static4 robot
+    last = ppo_selfplay._last_values(model, model._last_obs, ppo_selfplay._live(model.env))
+    t = len(steps) - 1
+    live = ppo_selfplay._live(model.env)
+    assert live is not None
+    for k in range(buf.n_envs):
+        if not buf.masks[t, k]:
+            continue
+        nxt = 0.0 if model._last_episode_starts[k] else gamma * float(last[k])
+        want = buf.rewards[t, k] + nxt - buf.values[t, k]
+        assert buf.advantages[t, k] == pytest.approx(want, abs=1e-6)
+        assert live[k] or model._last_episode_starts[k]
+    assert buf.masks[t].any() and not model._last_episode_starts[buf.masks[t]].all()
 
 
 def test_same_seed_same_rollouts() -> None:
