@@ -27,11 +27,11 @@ from navkit.evaluation.report_paper import (
     PAPER_TABLE5,
     PaperCells,
 )
-from navkit.evaluation.seed_means import seed_specs
 from navkit.evaluation.store import EpisodeStore
 from navkit.evaluation.tables import DEFAULT_METRICS, MetricSpec, ResultsTable
 
 from navkit.config import NavkitError
+from navkit.registry import seed_specs
 from navkit.scenarios import MAP_FAMILIES, MAP_ROUTES
 
 #: The 0.2 m/s models of the speed-robustness figure (planner option naming the checkpoint).
@@ -180,7 +180,7 @@ class ReportConfig:
     model_seeds: dict[str, tuple[str, ...]] = field(default_factory=dict)
     """Method spec -> the specs of its training seeds, seed 0 (the spec itself) first. A
     method not given here gets the shipped seeds of its model
-    (:func:`navkit.evaluation.seed_means.seed_specs`); a method with several seeds is
+    (:func:`navkit.registry.seed_specs`); a method with several seeds is
     reported as the mean over them (:func:`navkit.evaluation.seed_means.combine_seeds`)."""
 
     def __post_init__(self) -> None:

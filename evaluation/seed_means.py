@@ -4,8 +4,10 @@ The paper reports the mean of 3 trained models per learned method. A method of t
 one planner spec (``pathrl``, ``pathrl:checkpoint=sensor_frames``); its training seeds are
 the shipped models ``<algorithm>/<name>`` (seed 0, the model the spec names) and
 ``<algorithm>/<name>-seed<k>`` (k = 1, 2, ...), made by the same config with ``--seed k``
-(``navkit train ALGO --config C --seeds 0,1,2``). :func:`seed_specs` lists the specs of the
-seeds that are shipped; :func:`combine_seeds` turns a table with one row per seed into one
+(``navkit train ALGO --config C --seeds 0,1,2``; naming in
+:func:`navkit.learned.model_store.seed_model_name`). :func:`navkit.registry.seed_specs`
+lists the specs of the seeds that are shipped (each planner's ``seed_options`` hook);
+:func:`combine_seeds` turns a table with one row per seed into one
 row per method:
 
 * each column's estimate is the mean over the seeds of each seed's own estimate (every seed
@@ -21,53 +23,10 @@ against the reference method pair episodes of the seed-0 models.
 from __future__ import annotations
 
 import math
-import re
 from collections.abc import Mapping, Sequence
-from pathlib import Path
 
 from navkit.evaluation.stats import Interval
 from navkit.evaluation.tables import ResultsTable, TableRow
-
-SEED_SUFFIX = "-seed"
-"""A seed ``k >= 1`` of model ``<name>`` is shipped as ``<name>-seed<k>``."""
-MAX_SEEDS = 20
-"""Seeds looked for beyond seed 0 stop at the first missing one or at this many."""
-
-_SEED_RE = re.compile(r"-seed[0-9]+$")
-
-
-def seed_model_name(name: str, seed: int) -> str:
-    """The shipped model name of training seed ``seed`` of model ``name`` (``algo/short``)."""
-    if seed < 0:
-        raise ValueError(f"seed must be >= 0, got {seed}")
-    return name if seed == 0 else f"{name}{SEED_SUFFIX}{seed}"
-
-
-def seed_specs(spec: str, root: Path | None = None) -> tuple[str, ...]:
-    """The planner specs of every shipped training seed of the model ``spec`` loads, seed 0
-    (``spec`` itself) first; ``(spec,)`` for a planner that loads no shipped model (a
-    classical planner, a checkpoint given as a path). Seeds are ``<name>-seed1``,
-    ``-seed2``, ... up to the first one that is not shipped (under ``root``, default the
-    shipped models). The other options of ``spec`` are kept."""
-    from navkit.learned.model_store import ALGORITHMS, STORE_ROOT, WEIGHTS_FILE, shipped_name
-
-    from navkit.registry import parse_spec
-
-    pid, options = parse_spec(spec)
-    if pid not in ALGORITHMS:
-        return (spec,)
-    name = shipped_name(options.get("checkpoint", ""), pid)
-    if name is None or _SEED_RE.search(name):
-        return (spec,)
-    base = root or STORE_ROOT
-    out = [spec]
-    for k in range(1, MAX_SEEDS + 1):
-        seed_name = seed_model_name(name, k)
-        if not (base / seed_name / WEIGHTS_FILE).is_file():
-            break
-        opts = {**options, "checkpoint": seed_name}
-        out.append(pid + ":" + ",".join(f"{key}={v}" for key, v in opts.items()))
-    return tuple(out)
 
 
 def _spread(values: Sequence[Interval]) -> Interval:
@@ -83,8 +42,8 @@ def combine_seeds(table: ResultsTable, seeds: Mapping[str, Sequence[str]]) -> Re
     """One row per (scenario, method) from a table with one row per (scenario, seed spec).
 
     ``seeds`` maps a method's spec (its seed-0 spec) to all its seed specs (seed 0 first,
-    :func:`seed_specs`); a method with one spec keeps its row as it is. A method's row
-    combines the seeds that have rows in that scenario (``n_seeds`` says how many); its
+    :func:`navkit.registry.seed_specs`); a method with one spec keeps its row as it is. A
+    method's row combines the seeds that have rows in that scenario (``n_seeds`` says how many); its
     follower is seed 0's. Row order: the table's order of the methods' seed-0 rows."""
     owner = {s: method for method, specs in seeds.items() for s in specs}
     rows_of: dict[tuple[str, str], list[TableRow]] = {}

@@ -263,6 +263,49 @@ def shipped_models(root: Path | None = None) -> list[str]:
     )
 
 
+SEED_SUFFIX = "-seed"
+"""Training seed ``k >= 1`` of model ``<algorithm>/<name>`` ships as ``<name>-seed<k>``
+(the same config trained with ``--seed k``); seed 0 is ``<name>`` itself."""
+MAX_SEEDS = 20
+"""Further seeds are looked for up to the first one that is not shipped, at most this many."""
+_SEED_RE = re.compile(r"-seed[0-9]+$")
+
+
+def seed_model_name(name: str, seed: int) -> str:
+    """The model name of training seed ``seed`` of model ``name`` (``<algorithm>/<name>``)."""
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+    return name if seed == 0 else f"{name}{SEED_SUFFIX}{seed}"
+
+
+def further_seeds(name: str, root: Path | None = None) -> list[str]:
+    """The shipped models of training seeds 1, 2, ... of model ``name``, up to the first one
+    that is not shipped (under ``root``, default the shipped models); none for a model that
+    is itself a further seed."""
+    if _SEED_RE.search(name):
+        return []
+    base = root or STORE_ROOT
+    out = []
+    for k in range(1, MAX_SEEDS + 1):
+        seed_name = seed_model_name(name, k)
+        if not (base / seed_name / WEIGHTS_FILE).is_file():
+            break
+        out.append(seed_name)
+    return out
+
+
+def seed_options(
+    algorithm: str, options: Mapping[str, str], root: Path | None = None
+) -> list[dict[str, str]]:
+    """A learned planner's :meth:`~navkit.planning.Planner.seed_options`: ``options`` with
+    ``checkpoint`` set to each further seed (:func:`further_seeds`) of the shipped model
+    they name; none for a checkpoint given as a path."""
+    name = shipped_name(options.get("checkpoint", ""), algorithm)
+    if name is None:
+        return []
+    return [{**options, "checkpoint": s} for s in further_seeds(name, root)]
+
+
 def model_folder(name: str, root: Path | None = None) -> Path:
     """The folder of model ``<algorithm>/<name>`` (whether or not it exists)."""
     algo, _, short = name.partition("/")

@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import uuid
-from collections.abc import Hashable
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -186,6 +186,10 @@ class PathRLPlanner(Planner):
         self.actions: list[FloatArray] = []
         self._policy_token = uuid.uuid4().hex
         """Names this loaded policy; copies of the planner keep it (see :meth:`batch_key`)."""
+
+    @classmethod
+    def seed_options(cls, options: Mapping[str, str]) -> list[dict[str, str]]:
+        return model_store.seed_options(ALGORITHM, options)
 
     # -- checkpoint ----------------------------------------------------------------------
     def _load(self) -> None:

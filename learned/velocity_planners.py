@@ -32,7 +32,7 @@ import contextlib
 import dataclasses
 import functools
 import uuid
-from collections.abc import Hashable, Iterator
+from collections.abc import Hashable, Iterator, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -220,6 +220,12 @@ class VelocityPolicyPlanner(Planner):
         self._n = SensorConfig().costmap_size
         self._policy_token = uuid.uuid4().hex
         """Names this loaded policy; copies of the planner keep it (see :meth:`batch_key`)."""
+
+    @classmethod
+    def seed_options(cls, options: Mapping[str, str]) -> list[dict[str, str]]:
+        from navkit.learned import model_store
+
+        return model_store.seed_options(cls.algo, options)
 
     @functools.cached_property
     def checkpoint_hash(self) -> str:

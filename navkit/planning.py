@@ -31,7 +31,7 @@ import enum
 import math
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
@@ -210,6 +210,14 @@ class Planner(ABC):
     def wants_replan(self, obs: Observation) -> bool:
         """Hook: return True to be asked for a new path now (path planners only)."""
         return False
+
+    @classmethod
+    def seed_options(cls, options: Mapping[str, str]) -> list[dict[str, str]]:
+        """Hook: the options of the further training seeds (seeds 1, 2, ...) of the trained
+        model that ``options`` (this planner's spec options) name, each a full option set;
+        ``[]`` (the default) for a planner with no trained model or no further seeds. The
+        report runs every seed and gives their mean (``navkit.registry.seed_specs``)."""
+        return []
 
     def batch_key(self) -> Hashable | None:
         """Hook: a key shared by copies of this planner that can plan together.

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib.metadata import entry_points
 from typing import Any
@@ -143,6 +144,23 @@ def follower_class(id: str) -> type[Follower]:
     if not (isinstance(cls, type) and issubclass(cls, Follower)):
         raise NavkitError(f"follower {id!r}: {_FOLLOWERS[id].entry_point} is not a Follower")
     return cls
+
+
+def format_spec(id: str, options: Mapping[str, str]) -> str:
+    """``("id", {"key": "value"})`` -> ``"id:key=value"``: the inverse of :func:`parse_spec`."""
+    return id + (":" + ",".join(f"{k}={v}" for k, v in options.items()) if options else "")
+
+
+def seed_specs(spec: str) -> tuple[str, ...]:
+    """``spec`` and the specs of the further training seeds of the model it names
+    (:meth:`Planner.seed_options`), seed 0 (``spec`` itself) first; ``(spec,)`` for a planner
+    without further seeds or an unknown id (reported where the planner is made)."""
+    id_, options = parse_spec(spec)
+    try:
+        cls = planner_class(id_)
+    except UnknownIdError:
+        return (spec,)
+    return (spec, *(format_spec(id_, o) for o in cls.seed_options(options)))
 
 
 def make_planner(spec: str, **overrides: Any) -> Planner:

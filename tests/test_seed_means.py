@@ -8,8 +8,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from navkit.evaluation.seed_means import combine_seeds, seed_model_name, seed_specs
+from navkit.evaluation.seed_means import combine_seeds
 from navkit.evaluation.tables import DEFAULT_METRICS, build_table, format_markdown, table_records
+from navkit.learned.model_store import seed_model_name
+
+from navkit.registry import format_spec, parse_spec, seed_specs
 
 
 def _touch(root: Path, name: str) -> None:
@@ -18,17 +21,34 @@ def _touch(root: Path, name: str) -> None:
     (folder / "model.zip").write_bytes(b"x")
 
 
-def test_seed_specs_lists_the_shipped_seeds_up_to_the_first_gap(tmp_path: Path) -> None:
-    for name in ("pathrl/default-seed1", "pathrl/default-seed2", "pathrl/default-seed4"):
+@pytest.fixture
+def store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A model store with pathrl/default and its seeds 1, 2 and 4 (not 3), and
+    pathrl/max-speed-0.2 with seed 1, in place of the shipped models."""
+    from navkit.learned import model_store
+
+    for name in (
+        "pathrl/default",
+        "pathrl/default-seed1",
+        "pathrl/default-seed2",
+        "pathrl/default-seed4",
+        "pathrl/max-speed-0.2",
+        "pathrl/max-speed-0.2-seed1",
+        "sac/default",
+    ):
         _touch(tmp_path, name)
-    assert seed_specs("pathrl", tmp_path) == (
+    monkeypatch.setattr(model_store, "STORE_ROOT", tmp_path)
+    return tmp_path
+
+
+def test_seed_specs_lists_the_shipped_seeds_up_to_the_first_gap(store: Path) -> None:
+    assert seed_specs("pathrl") == (
         "pathrl",
         "pathrl:checkpoint=pathrl/default-seed1",
         "pathrl:checkpoint=pathrl/default-seed2",
     )
     # the other options stay; an alias of the report names the same model
-    _touch(tmp_path, "pathrl/max-speed-0.2-seed1")
-    assert seed_specs("pathrl:checkpoint=speed02,speed_from_robot=true", tmp_path) == (
+    assert seed_specs("pathrl:checkpoint=speed02,speed_from_robot=true") == (
         "pathrl:checkpoint=speed02,speed_from_robot=true",
         "pathrl:checkpoint=pathrl/max-speed-0.2-seed1,speed_from_robot=true",
     )
@@ -36,13 +56,19 @@ def test_seed_specs_lists_the_shipped_seeds_up_to_the_first_gap(tmp_path: Path) 
 
 @pytest.mark.parametrize(
     "spec",
-    ["teb", "straight:spacing=0.1", "sac", "pathrl:checkpoint=pathrl/default-seed1"],
+    [
+        "teb",
+        "straight:spacing=0.1",
+        "sac",
+        "pathrl:checkpoint=pathrl/default-seed1",
+        "pathrl:checkpoint=some/folder",
+        "nosuch_planner",
+    ],
 )
 def test_seed_specs_of_a_model_without_seeds_or_no_model_is_the_spec(
-    tmp_path: Path, spec: str
+    store: Path, spec: str
 ) -> None:
-    _touch(tmp_path, "pathrl/default-seed1")
-    assert seed_specs(spec, tmp_path) == (spec,)
+    assert seed_specs(spec) == (spec,)
 
 
 def test_seed_model_name() -> None:
@@ -50,6 +76,13 @@ def test_seed_model_name() -> None:
     assert seed_model_name("pathrl/default", 2) == "pathrl/default-seed2"
     with pytest.raises(ValueError, match="seed"):
         seed_model_name("pathrl/default", -1)
+
+
+def test_shipped_specs_round_trip() -> None:
+    assert format_spec(*parse_spec("pathrl:checkpoint=a,shield=true")) == (
+        "pathrl:checkpoint=a,shield=true"
+    )
+    assert format_spec("teb", {}) == "teb"
 
 
 def _row(planner: str, episode: int, success: bool, curvature: float) -> dict[str, Any]:
