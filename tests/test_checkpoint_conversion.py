@@ -1,15 +1,17 @@
 """Every shipped policy, in its model folder, acts as the checkpoint it was converted from.
 
-The reference (``tests/fixtures/checkpoint_reference.json``, written by
-``tests/fixtures/make_checkpoint_reference.py`` from the checkpoints before their conversion)
+The reference (``tests/fixtures/recordings/<platform>/checkpoint_reference.json``, written by
+``tests/fixtures/make_checkpoint_reference.py``; its docstring says from which checkpoints)
 holds each policy's deterministic action on fixed observations and its episodes on the first
 test seeds of static16 and dyn4x4. Actions are compared bit for bit (fast); episodes by
-outcome, steps and the SHA-256 of the state array (slow: about a minute for all models).
+outcome, steps and the SHA-256 of the state array (slow: about a minute for all models). Both
+hold for one floating point and SIMD dispatch, so each platform has its own reference
+(``tests/fixtures/fixture_platform.py``); on a platform without one the comparisons skip,
+saying how to record it.
 """
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 from typing import Any
@@ -18,10 +20,15 @@ import pytest
 
 FIXTURES = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIXTURES))
+import fixture_platform as fp  # noqa: E402
 import make_checkpoint_reference as ref  # noqa: E402
 
-REFERENCE: dict[str, Any] = json.loads((FIXTURES / "checkpoint_reference.json").read_text())
-MODELS = sorted(REFERENCE["models"])
+MODELS = sorted(ref.MODELS)
+
+
+def _reference() -> dict[str, Any]:
+    """This platform's reference."""
+    return fp.require_recording(ref.NAME)
 
 
 def _planner(name: str) -> Any:
@@ -36,15 +43,17 @@ def test_every_shipped_model_has_a_reference_and_every_reference_ships() -> None
     from navkit.learned.model_store import shipped_models
 
     assert shipped_models() == MODELS
+    assert sorted(_reference()["models"]) == MODELS
 
 
 @pytest.mark.parametrize("name", MODELS)
 def test_actions_on_fixed_observations_are_bit_identical(name: str) -> None:
-    want = REFERENCE["models"][name]
+    reference = _reference()
+    want = reference["models"][name]
     planner = _planner(name)
     shapes = ref.observation_shapes(planner)
     assert {k: list(v) for k, v in shapes.items()} == want["observation_shapes"]
-    obs = ref.fixed_observations(shapes, REFERENCE["n_obs"], REFERENCE["obs_seed"])
+    obs = ref.fixed_observations(shapes, reference["n_obs"], reference["obs_seed"])
     assert ref.policy_actions(planner, obs) == want["actions"]
 
 
@@ -55,10 +64,11 @@ def test_episodes_on_test_seeds_are_identical(name: str) -> None:
 
     from navkit.seeds import split_seeds
 
-    want = REFERENCE["models"][name]["episodes"]
+    reference = _reference()
+    want = reference["models"][name]["episodes"]
     planner = _planner(name)
-    for fam in REFERENCE["families"]:
-        seeds = split_seeds("test", REFERENCE["episodes_per_family"], fam)
+    for fam in reference["families"]:
+        seeds = split_seeds("test", reference["episodes_per_family"], fam)
         assert sorted({e["seed"] for e in want[fam]}) == seeds  # the test split's first seeds
         got = ref.run_episodes(planner_spec(name), planner, fam, seeds)
         assert got == want[fam], f"{name} on {fam}"
