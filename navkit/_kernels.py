@@ -144,6 +144,87 @@ def laser_scan(
     return out
 
 
+@njit(cache=True, fastmath=False)
+def laser_scan_discs(
+    ox: float,
+    oy: float,
+    theta: float,
+    angles: FloatArray,
+    circles: FloatArray,
+    disc_pos: FloatArray,
+    disc_rad: FloatArray,
+    rects: FloatArray,
+    width: float,
+    height: float,
+    walls: bool,
+    max_range: float,
+) -> FloatArray:  # pragma: no cover - compiled
+    """:func:`laser_scan` with more discs, centres ``disc_pos (N, 2)`` and radii ``disc_rad
+    (N,)`` [m] (the moving agents), after ``circles``: the ranges of :func:`laser_scan` of
+    ``circles`` with the discs' rows appended, without building that array."""
+    nb = angles.shape[0]
+    out = np.full(nb, max_range)
+    ct = math.cos(theta)
+    st = math.sin(theta)
+    ux = np.empty(nb)
+    uy = np.empty(nb)
+    for b in range(nb):
+        ca = math.cos(angles[b])
+        sa = math.sin(angles[b])
+        ux[b] = ct * ca - st * sa
+        uy[b] = st * ca + ct * sa
+    half_fov = max(abs(angles[0]), abs(angles[nb - 1]))
+    nc = circles.shape[0]
+    for m in range(nc + disc_pos.shape[0]):
+        if m < nc:
+            cx = circles[m, 0] - ox
+            cy = circles[m, 1] - oy
+            r = circles[m, 2]
+        else:
+            cx = disc_pos[m - nc, 0] - ox
+            cy = disc_pos[m - nc, 1] - oy
+            r = disc_rad[m - nc]
+        d2 = cx * cx + cy * cy
+        if d2 < r * r:
+            out[:] = 0.0
+            return out
+        d = math.sqrt(d2)
+        if d - r >= max_range:
+            continue
+        if half_fov <= 0.5 * math.pi and ct * cx + st * cy + r <= 0.0:
+            continue  # entirely behind the sensor
+        c2 = d2 - r * r
+        for b in range(nb):
+            proj = ux[b] * cx + uy[b] * cy
+            if proj <= 0.0:
+                continue
+            disc = proj * proj - c2
+            if disc < 0.0:
+                continue
+            t = proj - math.sqrt(disc)
+            if t < out[b]:
+                out[b] = t
+    for k in range(rects.shape[0]):
+        if _scan_rect(out, ux, uy, ox, oy, rects, k, max_range):
+            out[:] = 0.0
+            return out
+    if walls:
+        for b in range(nb):
+            t = math.inf
+            if ux[b] > 0.0:
+                t = (width - ox) / ux[b]
+            elif ux[b] < 0.0:
+                t = -ox / ux[b]
+            if uy[b] > 0.0:
+                t = min(t, (height - oy) / uy[b])
+            elif uy[b] < 0.0:
+                t = min(t, -oy / uy[b])
+            t = max(t, 0.0)
+            if t < out[b]:
+                out[b] = t
+    return out
+
+
 @njit(cache=True)
 def _point_box_distance(
     x: float, y: float, cx: float, cy: float, c: float, s: float, hx: float, hy: float
@@ -256,6 +337,29 @@ def disc_clearances(
         )
         out[m] = max(q - radii[m], 0.0)
     return out
+
+
+@njit(cache=True)
+def nearest_disc_clearance(
+    box: FloatArray, positions: FloatArray, radii: FloatArray
+) -> tuple[float, int]:  # pragma: no cover - compiled
+    """The smallest of :func:`disc_clearances` [m] and its index, the first one as
+    ``np.argmin`` picks it (a NaN wins); ``(inf, -1)`` without discs."""
+    c = math.cos(box[4])
+    s = math.sin(box[4])
+    best = math.inf
+    j = -1
+    for m in range(positions.shape[0]):
+        q = _point_box_distance(
+            positions[m, 0], positions[m, 1], box[0], box[1], c, s, 0.5 * box[2], 0.5 * box[3]
+        )
+        v = max(q - radii[m], 0.0)
+        if v != v:
+            return v, m
+        if j < 0 or v < best:
+            best = v
+            j = m
+    return best, j
 
 
 @njit(cache=True)

@@ -40,7 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from navkit._kernels import box_clearance, laser_scan
+from navkit._kernels import box_clearance, laser_scan, laser_scan_discs, nearest_disc_clearance
 from navkit.agents import ExternalAgents
 from navkit.config import ConfigError
 from navkit.geometry import EMPTY_CIRCLES, FloatArray, wrap_angle
@@ -199,6 +199,7 @@ class Simulation:
         self._in_contact = [False] * len(self.robots)
         self._table_step = -1
         self._table: tuple[FloatArray, FloatArray] = (np.zeros((0, 5)), np.zeros((0, 2)))
+        self._robot_radii = np.full(len(self.robots), self.robot_config.bounding_radius)
         self.trackers: list[SubgoalTracker | None] = [None] * len(self.robots)
         self.route_failed = [False] * len(self.robots)
         if self.route_mode != "none":
@@ -248,14 +249,20 @@ class Simulation:
         """Footprint boxes ``(R, 5)`` and velocities ``(R, 2)`` [m/s] of all robots, computed
         once per step (every robot's observation needs the others')."""
         if self._table_step != self.steps:
-            boxes = np.array([r.footprint() for r in self.robots]).reshape(-1, 5)
-            vel = np.array(
-                [
-                    [r.state.v * math.cos(r.state.theta), r.state.v * math.sin(r.state.theta)]
-                    for r in self.robots
-                ]
+            cfg = self.robot_config
+            off, length, width = cfg.center_offset, cfg.length, cfg.width
+            rows = []
+            vrows = []
+            for r in self.robots:
+                s = r.state
+                c, sn = math.cos(s.theta), math.sin(s.theta)
+                # robot.footprint_box's values, one array for all robots
+                rows.append((s.x + off * c, s.y + off * sn, length, width, s.theta))
+                vrows.append((s.v * c, s.v * sn))
+            self._table = (
+                np.array(rows, dtype=float).reshape(-1, 5),
+                np.array(vrows, dtype=float).reshape(-1, 2),
             )
-            self._table = (boxes, vel.reshape(-1, 2))
             self._table_step = self.steps
         return self._table
 
@@ -273,16 +280,30 @@ class Simulation:
         w = self.world
         circles = w.circles
         pos, _, rad, _ = w.agent_discs()
-        if len(pos):
-            circles = np.concatenate((circles, np.column_stack((pos, rad))))
         rects = w.rects
         if len(self.robots) > 1:
             boxes = self._other_robot_boxes(i)
             if len(boxes):
                 rects = np.concatenate((rects, boxes))
         grid = w.grid
-        if grid is not None and not (len(circles) or len(rects)):
+        if grid is not None and not (len(circles) or len(pos) or len(rects)):
             ranges = np.full(len(self.laser.angles), self.sensor.max_range)
+        elif len(pos):
+            # The agents as discs after the static ones, in the same kernel call.
+            ranges = laser_scan_discs(
+                x,
+                y,
+                th,
+                self.laser.angles,
+                circles,
+                np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2),
+                np.ascontiguousarray(rad, dtype=np.float64).reshape(-1),
+                rects,
+                w.width,
+                w.height,
+                w.walls and grid is None,
+                self.sensor.max_range,
+            )
         else:
             # On a map the map kernel sees its cells and its edge (the arena's walls); the
             # analytic kernel only runs for what lies on top of the map.
@@ -348,9 +369,13 @@ class Simulation:
             if len(rects):
                 rects = rects[np.hypot(rects[:, 0] - x, rects[:, 1] - y) - w.rect_radius < rng]
             if len(pos):
-                seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < rng
-                pos, vel, rad = pos[seen], vel[seen], rad[seen]
-                kinds = tuple(k for k, s in zip(kinds, seen, strict=True) if s)
+                mask = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < rng
+                seen = mask.tolist()
+                if all(seen):  # the usual case: every agent in range, the kinds as they are
+                    pos, vel, rad = pos.copy(), vel.copy(), rad.copy()
+                else:
+                    pos, vel, rad = pos[mask], vel[mask], rad[mask]
+                    kinds = tuple(k for k, s in zip(kinds, seen, strict=True) if s)
         if w.grid is not None:
             mr = w.grid.rects if oracle else w.grid.rects_near(x, y, self.sensor.sensor_range)
             rects = np.concatenate((rects, mr)) if len(rects) else mr
@@ -376,15 +401,14 @@ class Simulation:
     # -- stepping ------------------------------------------------------------------------
     def robots_as_agents(self) -> ExternalAgents:
         """Active robots as discs (bounding radius) with velocities, for reactive agents."""
-        if not any(self.active) or not self.scenario.agents_see_robots:
+        act = self.active
+        if not self.scenario.agents_see_robots or not any(act):
             return ExternalAgents()
         boxes, vel = self._robot_table()
-        act = np.array(self.active)
-        return ExternalAgents(
-            boxes[act, :2].copy(),
-            vel[act].copy(),
-            np.full(int(act.sum()), self.robot_config.bounding_radius),
-        )
+        if all(act):
+            return ExternalAgents(boxes[:, :2].copy(), vel.copy(), self._robot_radii.copy())
+        mask = np.array(act)
+        return ExternalAgents(boxes[mask, :2], vel[mask], self._robot_radii[mask])
 
     def step(self, commands: list[tuple[float, float] | None]) -> StepReport:
         """Apply ``commands[i] = (v, delta)`` to each active robot (None for inactive
@@ -403,6 +427,9 @@ class Simulation:
         reached = [False] * n
         clearance = [math.inf] * n
         pos, _, rad, kinds = self.world.agent_discs()
+        if len(pos):
+            pos = np.ascontiguousarray(pos, dtype=np.float64).reshape(-1, 2)
+            rad = np.ascontiguousarray(rad, dtype=np.float64).reshape(-1)
         boxes = self._robot_table()[0]
         w = self.world
         for i in range(n):
@@ -412,9 +439,7 @@ class Simulation:
             c = w.static_clearance(box)
             kind: str | None = "static" if c <= 0.0 else None
             if len(pos):
-                da = w.disc_clearance(box, pos, rad)
-                j = int(da.argmin())
-                ca = float(da[j])
+                ca, j = nearest_disc_clearance(box, pos, rad)
                 if ca <= 0.0 and kind is None:
                     kind = "robot" if kinds[j] == "robot" else "pedestrian"
                 c = min(c, ca)

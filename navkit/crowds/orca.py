@@ -138,6 +138,14 @@ class OrcaParams:
         )
 
 
+def _bounds_key(bounds: Sequence[float]) -> tuple[float, ...]:
+    """The arena bounds as a tuple of floats (a cache key; a tuple of numbers is kept as it
+    is, it compares equal to its floats)."""
+    if type(bounds) is tuple:
+        return bounds
+    return tuple(float(b) for b in bounds)
+
+
 def _make_params(cls: Any, params: Any) -> Any:
     if params is None:
         return cls()
@@ -1394,7 +1402,7 @@ class OrcaAgents(AgentGroup):
     def _obstacles(self, ctx: AgentContext) -> _Obstacles:
         circles = np.asarray(ctx.circles, dtype=float)
         rects = np.asarray(ctx.rects, dtype=float)
-        key = (circles.tobytes(), rects.tobytes(), tuple(float(b) for b in ctx.bounds))
+        key = (circles.tobytes(), rects.tobytes(), _bounds_key(ctx.bounds))
         if self._obst is None or key != self._obst_key:
             self._obst = _build_obstacles(circles, rects, ctx.bounds, self.params.wall_thickness)
             self._obst_key = key

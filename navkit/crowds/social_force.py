@@ -72,7 +72,7 @@ from numba import njit
 
 from navkit.agents import AgentContext, AgentGroup, AgentSpec
 from navkit.config import ConfigError, require
-from navkit.crowds.orca import _make_params
+from navkit.crowds.orca import _bounds_key, _make_params
 from navkit.geometry import FloatArray
 
 _TINY = 1e-12
@@ -756,7 +756,7 @@ class SocialForceAgents(AgentGroup):
     def _statics(self, ctx: AgentContext) -> _Static:
         circles = np.asarray(ctx.circles, dtype=float)
         rects = np.asarray(ctx.rects, dtype=float)
-        key = (circles.tobytes(), rects.tobytes(), tuple(float(b) for b in ctx.bounds))
+        key = (circles.tobytes(), rects.tobytes(), _bounds_key(ctx.bounds))
         if self._static is None or key != self._static_key:
             self._static = _make_static(circles, rects, ctx.bounds)
             self._static_key = key
