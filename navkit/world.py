@@ -130,17 +130,33 @@ class World:
             groups[0].step(dt, AgentContext(self.circles, self.agent_rects, self.bounds, robots))
             return
         # Every context is built before any group moves: the concatenations are the snapshot.
-        pos = [g.positions for g in groups]
-        vel = [g.velocities for g in groups]
-        rad = [g.radii for g in groups]
-        ctxs = []
+        # One array per field holds every group's others one after the other (robots, then
+        # the other groups in order); each context gets its slice.
+        pos: list[FloatArray] = []
+        vel: list[FloatArray] = []
+        rad: list[FloatArray] = []
+        ends = []
+        n_all = sum(len(g.radii) for g in groups)
+        n_rob = len(robots.radii)
         for gi in range(len(groups)):
-            ext = ExternalAgents(
-                np.concatenate([robots.positions, *pos[:gi], *pos[gi + 1 :]]),
-                np.concatenate([robots.velocities, *vel[:gi], *vel[gi + 1 :]]),
-                np.concatenate([robots.radii, *rad[:gi], *rad[gi + 1 :]]),
-            )
+            pos.append(robots.positions)
+            vel.append(robots.velocities)
+            rad.append(robots.radii)
+            for gj, g in enumerate(groups):
+                if gj != gi:
+                    pos.append(g.positions)
+                    vel.append(g.velocities)
+                    rad.append(g.radii)
+            ends.append((ends[-1] if ends else 0) + n_rob + n_all - len(groups[gi].radii))
+        all_pos = np.concatenate(pos)
+        all_vel = np.concatenate(vel)
+        all_rad = np.concatenate(rad)
+        ctxs = []
+        lo = 0
+        for hi in ends:
+            ext = ExternalAgents(all_pos[lo:hi], all_vel[lo:hi], all_rad[lo:hi])
             ctxs.append(AgentContext(self.circles, self.agent_rects, self.bounds, ext))
+            lo = hi
         for g, ctx in zip(groups, ctxs, strict=True):
             g.step(dt, ctx)
 
