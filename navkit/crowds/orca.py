@@ -1398,6 +1398,7 @@ class OrcaAgents(AgentGroup):
         self._obst: _Obstacles | None = None
         self.infeasible_count = 0
         """Agent-steps on which linearProgram3 was needed (diagnostic)."""
+        self._nb_const: tuple[Any, ...] | None = None
 
     def _obstacles(self, ctx: AgentContext) -> _Obstacles:
         circles = np.asarray(ctx.circles, dtype=float)
@@ -1556,28 +1557,38 @@ class OrcaAgents(AgentGroup):
             return
         new_pos = np.empty((n, 2))
         new_vel = np.empty((n, 2))
+        const = self._nb_const
+        if const is None or const[0] is not ob or const[1] != dt or const[2] is not prm:
+            # What stays the same from step to step: the obstacles and the parameters.
+            head = (
+                -1.0 if prm.max_speed is None else float(prm.max_speed),
+                float(dt),
+                float(prm.goal_tolerance),
+            )
+            tail = (
+                ob.rows,
+                *ob.edge_grid,
+                ob.circles,
+                *ob.circle_grid,
+                float(prm.neighbor_dist),
+                int(prm.max_neighbors),
+                inv_tau,
+                inv_to,
+                float(prm.time_horizon_obst),
+                float(prm.safety_margin),
+            )
+            const = self._nb_const = (ob, dt, prm, head, tail)
         n_inf, near = _nb_step(
             np.ascontiguousarray(self.positions, dtype=float),
             np.ascontiguousarray(self.velocities, dtype=float),
             np.ascontiguousarray(self.radii, dtype=float),
             np.ascontiguousarray(self.goals, dtype=float),
             np.ascontiguousarray(self.pref_speeds, dtype=float),
-            -1.0 if prm.max_speed is None else float(prm.max_speed),
-            float(dt),
-            float(prm.goal_tolerance),
+            *const[3],
             rob_p,
             rob_v,
             rob_r,
-            ob.rows,
-            *ob.edge_grid,
-            ob.circles,
-            *ob.circle_grid,
-            float(prm.neighbor_dist),
-            int(prm.max_neighbors),
-            inv_tau,
-            inv_to,
-            float(prm.time_horizon_obst),
-            float(prm.safety_margin),
+            *const[4],
             new_pos,
             new_vel,
         )
