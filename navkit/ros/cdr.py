@@ -6,7 +6,10 @@ encoders for what it publishes (``nav_msgs/Path``, ``geometry_msgs/Twist`` and
 rclpy turns a message object into its C form field by field: a 60-pose ``Path`` costs about
 1.1 ms to build from Python objects and 0.3 ms more to publish, and receiving an
 ``Odometry`` (two 36-element covariance arrays) about 0.09 ms. Written and read here with
-numpy, the same bytes take a few microseconds. The format is XCDR1 (OMG CDR, the
+numpy, the same bytes take a few microseconds. A general CDR library is no faster here:
+``mcap-ros2-support``'s serializer (what ``navkit[record]`` writes bags with) walks the
+message as dicts field by field, 1.8 ms for the same 60-pose path against 0.16 ms here
+(measured on this project's 2-core machine under load). The format is XCDR1 (OMG CDR, the
 representation ROS 2 publishes): a 4-byte encapsulation header (``00 01`` little endian,
 ``00 00`` big endian), then the fields in order, each aligned to its own size (strings: a
 uint32 length with the terminating NUL, then the bytes; sequences: a uint32 count, then the
