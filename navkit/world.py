@@ -15,6 +15,7 @@ paths they always did.
 from __future__ import annotations
 
 import numpy as np
+from numba import njit
 
 from navkit import _kernels as _k
 from navkit.agents import AgentContext, AgentGroup, ExternalAgents, make_agent_groups
@@ -27,6 +28,50 @@ _NO_DISCS: tuple[FloatArray, FloatArray, FloatArray, tuple[str, ...]] = (
     np.zeros(0),
     (),
 )
+
+_F2 = "float64[:, ::1]"
+_F1 = "float64[::1]"
+
+
+@njit(
+    f"Tuple(({_F2}, {_F2}, {_F1}))({_F2}, {_F2}, {_F1}, {_F2}, {_F2}, {_F1}, {_F2}, {_F2}, {_F1})",
+    cache=True,
+)
+def _others_of_two(
+    rp: FloatArray,
+    rv: FloatArray,
+    rr: FloatArray,
+    p0: FloatArray,
+    v0: FloatArray,
+    r0: FloatArray,
+    p1: FloatArray,
+    v1: FloatArray,
+    r1: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # pragma: no cover - compiled
+    """Two groups' others in one array per field: robots, group 1, robots, group 0 (the
+    values of :func:`np.concatenate` of those pieces)."""
+    nr, n0, n1 = rr.shape[0], r0.shape[0], r1.shape[0]
+    tot = 2 * nr + n0 + n1
+    pos = np.empty((tot, 2))
+    vel = np.empty((tot, 2))
+    rad = np.empty(tot)
+    k = 0
+    for part in range(4):
+        if part == 0 or part == 2:
+            sp, sv, sr = rp, rv, rr
+        elif part == 1:
+            sp, sv, sr = p1, v1, r1
+        else:
+            sp, sv, sr = p0, v0, r0
+        for i in range(sr.shape[0]):
+            pos[k, 0] = sp[i, 0]
+            pos[k, 1] = sp[i, 1]
+            vel[k, 0] = sv[i, 0]
+            vel[k, 1] = sv[i, 1]
+            rad[k] = sr[i]
+            k += 1
+    return pos, vel, rad
+
 
 GRID_CLEARANCE_CAP = 2.0
 """Clearances [m] to a map's cells are exact up to this distance (a lower bound beyond)."""
@@ -132,12 +177,51 @@ class World:
         # Every context is built before any group moves: the concatenations are the snapshot.
         # One array per field holds every group's others one after the other (robots, then
         # the other groups in order); each context gets its slice.
+        all_discs = self._others_of_two(robots) if len(groups) == 2 else None
+        if all_discs is None:
+            all_discs = self._others_of_all(robots)
+        all_pos, all_vel, all_rad = all_discs
+        n_all = sum(len(g.radii) for g in groups)
+        n_rob = len(robots.radii)
+        circles, rects, bounds = self.circles, self.agent_rects, self.bounds
+        ctxs = []
+        lo = 0
+        for g in groups:
+            hi = lo + n_rob + n_all - len(g.radii)
+            ext = ExternalAgents(all_pos[lo:hi], all_vel[lo:hi], all_rad[lo:hi])
+            ctxs.append(AgentContext(circles, rects, bounds, ext))
+            lo = hi
+        for g, ctx in zip(groups, ctxs, strict=True):
+            g.step(dt, ctx)
+
+    def _others_of_two(
+        self, robots: ExternalAgents
+    ) -> tuple[FloatArray, FloatArray, FloatArray] | None:
+        """:meth:`_others_of_all` of two groups in one compiled call; None where an array
+        is not a C-contiguous float64 one (the kernel's only signature)."""
+        g0, g1 = self.groups
+        try:
+            return _others_of_two(
+                robots.positions,
+                robots.velocities,
+                robots.radii,
+                g0.positions,
+                g0.velocities,
+                g0.radii,
+                g1.positions,
+                g1.velocities,
+                g1.radii,
+            )
+        except TypeError:
+            return None
+
+    def _others_of_all(self, robots: ExternalAgents) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Positions, velocities and radii of every group's others, group after group: the
+        robots, then the other groups in order."""
+        groups = self.groups
         pos: list[FloatArray] = []
         vel: list[FloatArray] = []
         rad: list[FloatArray] = []
-        ends = []
-        n_all = sum(len(g.radii) for g in groups)
-        n_rob = len(robots.radii)
         for gi in range(len(groups)):
             pos.append(robots.positions)
             vel.append(robots.velocities)
@@ -147,18 +231,7 @@ class World:
                     pos.append(g.positions)
                     vel.append(g.velocities)
                     rad.append(g.radii)
-            ends.append((ends[-1] if ends else 0) + n_rob + n_all - len(groups[gi].radii))
-        all_pos = np.concatenate(pos)
-        all_vel = np.concatenate(vel)
-        all_rad = np.concatenate(rad)
-        ctxs = []
-        lo = 0
-        for hi in ends:
-            ext = ExternalAgents(all_pos[lo:hi], all_vel[lo:hi], all_rad[lo:hi])
-            ctxs.append(AgentContext(self.circles, self.agent_rects, self.bounds, ext))
-            lo = hi
-        for g, ctx in zip(groups, ctxs, strict=True):
-            g.step(dt, ctx)
+        return np.concatenate(pos), np.concatenate(vel), np.concatenate(rad)
 
     # -- queries -------------------------------------------------------------------------
     def static_clearance(self, box: FloatArray) -> float:
