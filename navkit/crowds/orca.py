@@ -1578,7 +1578,7 @@ class OrcaAgents(AgentGroup):
                 float(prm.safety_margin),
             )
             const = self._nb_const = (ob, dt, prm, head, tail)
-        n_inf, near = _nb_step(
+        args: tuple[Any, ...] = (
             np.ascontiguousarray(self.positions, dtype=float),
             np.ascontiguousarray(self.velocities, dtype=float),
             np.ascontiguousarray(self.radii, dtype=float),
@@ -1592,6 +1592,7 @@ class OrcaAgents(AgentGroup):
             new_pos,
             new_vel,
         )
+        n_inf, near = _nb_step(*args)
         self.infeasible_count += n_inf
         self.velocities = new_vel
         self.positions = new_pos
