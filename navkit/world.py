@@ -73,6 +73,35 @@ def _others_of_two(
     return pos, vel, rad
 
 
+@njit(f"Tuple(({_F2}, {_F2}, {_F1}))({_F2}, {_F2}, {_F1}, {_F2}, {_F2}, {_F1})", cache=True)
+def _discs_of_two(
+    p0: FloatArray,
+    v0: FloatArray,
+    r0: FloatArray,
+    p1: FloatArray,
+    v1: FloatArray,
+    r1: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray]:  # pragma: no cover - compiled
+    """Two groups' positions, velocities and radii, group 0 then group 1 (the values of
+    :func:`np.concatenate` of them)."""
+    n0 = r0.shape[0]
+    tot = n0 + r1.shape[0]
+    pos = np.empty((tot, 2))
+    vel = np.empty((tot, 2))
+    rad = np.empty(tot)
+    for k in range(tot):
+        if k < n0:
+            sp, sv, sr, i = p0, v0, r0, k
+        else:
+            sp, sv, sr, i = p1, v1, r1, k - n0
+        pos[k, 0] = sp[i, 0]
+        pos[k, 1] = sp[i, 1]
+        vel[k, 0] = sv[i, 0]
+        vel[k, 1] = sv[i, 1]
+        rad[k] = sr[i]
+    return pos, vel, rad
+
+
 GRID_CLEARANCE_CAP = 2.0
 """Clearances [m] to a map's cells are exact up to this distance (a lower bound beyond)."""
 
@@ -154,12 +183,22 @@ class World:
                 k += 3
             else:
                 return self._discs
-        self._discs = (
-            np.concatenate([g.positions for g in groups]),
-            np.concatenate([g.velocities for g in groups]),
-            np.concatenate([g.radii for g in groups]),
-            tuple(k for g in groups for k in g.kinds),
-        )
+        arrays = None
+        if len(groups) == 2:
+            g0, g1 = groups
+            try:  # float64 C-contiguous arrays (the models'), the kernel's one signature
+                arrays = _discs_of_two(
+                    g0.positions, g0.velocities, g0.radii, g1.positions, g1.velocities, g1.radii
+                )
+            except TypeError:
+                arrays = None
+        if arrays is None:
+            arrays = (
+                np.concatenate([g.positions for g in groups]),
+                np.concatenate([g.velocities for g in groups]),
+                np.concatenate([g.radii for g in groups]),
+            )
+        self._discs = (*arrays, tuple(k for g in groups for k in g.kinds))
         self._discs_src = [a for g in groups for a in (g.positions, g.velocities, g.radii)]
         return self._discs
 
