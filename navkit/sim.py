@@ -68,7 +68,7 @@ from navkit.routes import (
 )
 from navkit.scenarios import Scenario
 from navkit.sensing import CostmapRenderer, Laser, SensorConfig, relative_goal
-from navkit.world import World
+from navkit.world import World, discs_in_range
 
 
 class Outcome(enum.Enum):
@@ -369,13 +369,10 @@ class Simulation:
             if len(rects):
                 rects = rects[np.hypot(rects[:, 0] - x, rects[:, 1] - y) - w.rect_radius < rng]
             if len(pos):
-                mask = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < rng
-                seen = mask.tolist()
-                if all(seen):  # the usual case: every agent in range, the kinds as they are
-                    pos, vel, rad = pos.copy(), vel.copy(), rad.copy()
-                else:
-                    pos, vel, rad = pos[mask], vel[mask], rad[mask]
-                    kinds = tuple(k for k, s in zip(kinds, seen, strict=True) if s)
+                n_all = len(pos)
+                pos, vel, rad, mask = discs_in_range(pos, vel, rad, x, y, rng)
+                if len(pos) < n_all:  # else every agent is in range: the kinds as they are
+                    kinds = tuple(k for k, s in zip(kinds, mask.tolist(), strict=True) if s)
         if w.grid is not None:
             mr = w.grid.rects if oracle else w.grid.rects_near(x, y, self.sensor.sensor_range)
             rects = np.concatenate((rects, mr)) if len(rects) else mr

@@ -14,6 +14,8 @@ paths they always did.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -100,6 +102,50 @@ def _discs_of_two(
         vel[k, 1] = sv[i, 1]
         rad[k] = sr[i]
     return pos, vel, rad
+
+
+@njit(
+    f"Tuple(({_F2}, {_F2}, {_F1}, boolean[::1]))({_F2}, {_F2}, {_F1}, float64, float64, float64)",
+    cache=True,
+)
+def _discs_in_range(
+    pos: FloatArray, vel: FloatArray, rad: FloatArray, x: float, y: float, reach: float
+) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:  # pragma: no cover - compiled
+    """:func:`discs_in_range` in one compiled call (the same operations per disc)."""
+    n = rad.shape[0]
+    seen = np.empty(n, dtype=np.bool_)
+    k = 0
+    for i in range(n):
+        s = math.hypot(pos[i, 0] - x, pos[i, 1] - y) - rad[i] < reach
+        seen[i] = s
+        if s:
+            k += 1
+    out_p = np.empty((k, 2))
+    out_v = np.empty((k, 2))
+    out_r = np.empty(k)
+    k = 0
+    for i in range(n):
+        if seen[i]:
+            out_p[k, 0] = pos[i, 0]
+            out_p[k, 1] = pos[i, 1]
+            out_v[k, 0] = vel[i, 0]
+            out_v[k, 1] = vel[i, 1]
+            out_r[k] = rad[i]
+            k += 1
+    return out_p, out_v, out_r, seen
+
+
+def discs_in_range(
+    pos: FloatArray, vel: FloatArray, rad: FloatArray, x: float, y: float, reach: float
+) -> tuple[FloatArray, FloatArray, FloatArray, np.ndarray]:
+    """The discs (centres ``(N, 2)`` [m], velocities ``(N, 2)`` [m/s], radii ``(N,)`` [m])
+    whose edge is nearer than ``reach`` [m] to ``(x, y)``, as new arrays, and the ``(N,)``
+    mask of them: ``hypot(dx, dy) - radius < reach``."""
+    try:  # float64 C-contiguous arrays, the kernel's one signature
+        return _discs_in_range(pos, vel, rad, float(x), float(y), float(reach))
+    except TypeError:
+        seen = np.hypot(pos[:, 0] - x, pos[:, 1] - y) - rad < reach
+        return pos[seen], vel[seen], rad[seen], seen
 
 
 GRID_CLEARANCE_CAP = 2.0
