@@ -401,11 +401,24 @@ class Simulation:
         act = self.active
         if not self.scenario.agents_see_robots or not any(act):
             return ExternalAgents()
-        boxes, vel = self._robot_table()
         if all(act):
-            return ExternalAgents(boxes[:, :2].copy(), vel.copy(), self._robot_radii.copy())
+            if self._table_step != self.steps:  # the centres and velocities alone
+                off = self.robot_config.center_offset
+                pos = []
+                vel = []
+                for r in self.robots:
+                    s = r.state
+                    c, sn = math.cos(s.theta), math.sin(s.theta)
+                    pos.append((s.x + off * c, s.y + off * sn))
+                    vel.append((s.v * c, s.v * sn))
+                return ExternalAgents(
+                    np.array(pos, dtype=float), np.array(vel, dtype=float), self._robot_radii.copy()
+                )
+            boxes, bvel = self._table
+            return ExternalAgents(boxes[:, :2].copy(), bvel.copy(), self._robot_radii.copy())
+        boxes, bvel = self._robot_table()
         mask = np.array(act)
-        return ExternalAgents(boxes[mask, :2], vel[mask], self._robot_radii[mask])
+        return ExternalAgents(boxes[mask, :2], bvel[mask], self._robot_radii[mask])
 
     def step(self, commands: list[tuple[float, float] | None]) -> StepReport:
         """Apply ``commands[i] = (v, delta)`` to each active robot (None for inactive
