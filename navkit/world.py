@@ -266,8 +266,9 @@ class World:
         if all_discs is None:
             all_discs = self._others_of_all(robots)
         all_pos, all_vel, all_rad = all_discs
-        n_all = sum(len(g.radii) for g in groups)
         n_rob = len(robots.radii)
+        # Every group's slice holds the robots and all agents but its own.
+        n_all = (len(all_rad) - len(groups) * n_rob) // (len(groups) - 1)
         circles, rects, bounds = self.circles, self.agent_rects, self.bounds
         ctxs = []
         lo = 0
