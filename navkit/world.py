@@ -244,7 +244,10 @@ class World:
                 np.concatenate([g.velocities for g in groups]),
                 np.concatenate([g.radii for g in groups]),
             )
-        self._discs = (*arrays, tuple(k for g in groups for k in g.kinds))
+        kinds: tuple[str, ...] = ()
+        for g in groups:
+            kinds += tuple(g.kinds)
+        self._discs = (*arrays, kinds)
         self._discs_src = [a for g in groups for a in (g.positions, g.velocities, g.radii)]
         return self._discs
 
