@@ -5,7 +5,10 @@ the 180-degree laser (the observation), with and without the 84x84 costmap; the 
 the 8 robots of agents8; and the crowd scenes: dyn4x4 (4 static obstacles, 2 ORCA and 2
 social-force pedestrians) and ped6 against static16 in the same loop (observe with the
 costmap, then step), with the ratio of the medians (issue target: dyn4x4 <= 1.5x).
-``--crowd-only`` runs just that comparison (for a before/after run of two trees).
+``--crowd-only`` runs just that comparison (for a before/after run of two trees);
+``--crowd-parts`` times the parts of that loop on static16 and dyn4x4 (the laser, the
+costmap, the rest of the observation, the step, and within the step the crowd models' steps,
+the rest of ``World.step_agents`` and the robots as discs), medians over all steps.
 """
 
 from __future__ import annotations
@@ -67,7 +70,13 @@ def main() -> None:
     ap.add_argument("--steps", type=int, default=2000)
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--crowd-only", action="store_true", help="only the crowd-step ratio")
+    ap.add_argument(
+        "--crowd-parts", action="store_true", help="only the parts of the crowd loop's time"
+    )
     args = ap.parse_args()
+    if args.crowd_parts:
+        crowd_parts(args.steps, args.seeds)
+        return
     if args.crowd_only:
         crowd_ratio(args.steps, args.seeds)
         return
@@ -110,6 +119,68 @@ def crowd_ratio(steps: int, seeds: int) -> None:
         label = f"{fam} step + laser + costmap"
         ratio = float(np.median(samples[fam])) / base
         print(f"{label:<36} {_stats(samples[fam])}  {ratio:4.2f}x static16")
+
+
+def crowd_parts(steps: int, seeds: int, rounds: int = 3) -> None:
+    """Medians [us] of the parts of the crowd loop's step on static16 and dyn4x4: timers
+    around the laser, the costmap, the observation (laser and costmap again, as planners
+    get it) and the step; within the step, timers around the crowd models' ``step``, the
+    whole ``World.step_agents`` and ``Simulation.robots_as_agents`` (each timer adds about
+    0.3 us to what it encloses)."""
+    from collections import defaultdict
+    from collections.abc import Callable
+    from typing import Any
+
+    from navkit.crowds.orca import OrcaAgents
+    from navkit.crowds.social_force import SocialForceAgents
+    from navkit.world import World
+
+    acc: dict[str, list[float]] = defaultdict(list)
+
+    def timed(cls: type, name: str, label: str) -> None:
+        f: Callable[..., Any] = getattr(cls, name)
+
+        def g(*a: Any, **k: Any) -> Any:
+            t0 = time.perf_counter()
+            r = f(*a, **k)
+            acc[label].append(time.perf_counter() - t0)
+            return r
+
+        setattr(cls, name, g)
+
+    timed(OrcaAgents, "step", "orca")
+    timed(SocialForceAgents, "step", "social force")
+    timed(World, "step_agents", "step_agents")
+    timed(Simulation, "robots_as_agents", "robots as discs")
+
+    def loop(family: str, n_steps: int, n_seeds: int) -> None:
+        for seed in range(n_seeds):
+            sim = Simulation(make_scenario(family, seed), seed=seed)
+            for k in range(n_steps):
+                t0 = time.perf_counter()
+                ranges = sim.scan(0)
+                t1 = time.perf_counter()
+                sim.costmap_renderer.render(ranges)
+                t2 = time.perf_counter()
+                sim.observe(0, costmap=True)
+                t3 = time.perf_counter()
+                sim.step([(0.3, 0.0)])
+                t4 = time.perf_counter()
+                acc["laser"].append(t1 - t0)
+                acc["costmap"].append(t2 - t1)
+                acc["observe + costmap"].append(t3 - t2)
+                acc["step"].append(t4 - t3)
+                if k % 50 == 49:
+                    sim.reset(seed)
+
+    for fam in ("static16", "dyn4x4"):  # warm-up: kernels load from their cache
+        loop(fam, 20, 1)
+    for _round in range(rounds):
+        for fam in ("static16", "dyn4x4"):
+            acc.clear()
+            loop(fam, steps, seeds)
+            parts = "  ".join(f"{k} {np.median(v) * 1e6:.1f}" for k, v in acc.items())
+            print(f"{fam:<9} (us) {parts}")
 
 
 if __name__ == "__main__":
