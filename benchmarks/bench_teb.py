@@ -4,7 +4,9 @@ Every setting (a ``teb`` planner spec, e.g. ``teb`` and ``teb:tol=0.0001``) driv
 static16 episodes (test seeds from ``--first-seed``) in this process, interleaved episode by
 episode so that the shared machine's slow phases hit every setting alike. Printed per
 setting: the ``plan()`` call's wall time (median and p95, the first call of an episode,
-which builds nothing but initialises the band, included), the solver's time and iterations
+which builds nothing but initialises the band, included) and its CPU time (the process's, so
+that preemption by a neighbour process, which inflates the wall-time tail on a shared
+machine, does not count), the solver's time and iterations
 of the calls that solved, the share of calls that solved, and the episodes reached. The
 success that decides a setting is measured on 100 paired episodes with ``navkit compare``
 (docs/benchmarks.md); this script is the timing. Example::
@@ -40,11 +42,15 @@ def run_episode_timed(spec: str, family: str, seed: int) -> dict[str, list[float
     planner.reset(PlannerContext(sc, sc.robot, 0, seed))
     sim = Simulation(sc, seed=seed)
     calls: list[float] = []
+    cpu: list[float] = []
     solves: list[float] = []
     iters: list[float] = []
     reached = False
     for _ in range(round(sc.time_limit / sc.robot.dt)):
-        res = planner.plan(sim.observe(0, planner.needs_costmap, planner.oracle))
+        obs = sim.observe(0, planner.needs_costmap, planner.oracle)
+        c0 = time.process_time()
+        res = planner.plan(obs)
+        cpu.append(time.process_time() - c0)
         calls.append(res.latency)
         if "solve_time" in res.info and res.info.get("iterations") is not None:
             solves.append(float(res.info["solve_time"]))
@@ -57,7 +63,7 @@ def run_episode_timed(spec: str, family: str, seed: int) -> dict[str, list[float
             reached = True
             break
     planner.close()
-    return {"calls": calls, "solves": solves, "iters": iters, "reached": reached}
+    return {"calls": calls, "cpu": cpu, "solves": solves, "iters": iters, "reached": reached}
 
 
 def main() -> None:
@@ -75,12 +81,12 @@ def main() -> None:
     print(f"load average at start {os.getloadavg()}")
     t0 = time.perf_counter()
     rec: dict[str, dict[str, list[float]]] = {
-        s: {"calls": [], "solves": [], "iters": [], "reached": []} for s in specs
+        s: {"calls": [], "cpu": [], "solves": [], "iters": [], "reached": []} for s in specs
     }
     for seed in range(args.first_seed, args.first_seed + args.episodes):
         for spec in specs:
             r = run_episode_timed(spec, args.family, seed)
-            for k in ("calls", "solves", "iters"):
+            for k in ("calls", "cpu", "solves", "iters"):
                 rec[spec][k] += r[k]  # type: ignore[arg-type]
             rec[spec]["reached"].append(float(bool(r["reached"])))
     print(
@@ -93,6 +99,7 @@ def main() -> None:
         it = np.asarray(r["iters"])
         print(f"{spec}")
         print(f"  plan() call [ms]  {_stats(r['calls'])}")
+        print(f"  plan() CPU [ms]   {_stats(r['cpu'])}")
         print(
             f"  solve [ms]        {_stats(r['solves'])}  iterations median "
             f"{np.median(it) if len(it) else float('nan'):.0f} p95 "

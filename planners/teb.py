@@ -208,6 +208,8 @@ class TebConfig:
         require(self.max_iter_cold >= 1, "max_iter_cold", "must be >= 1")
         require(self.time_cap >= 0, "time_cap", "must be >= 0")
         require(self.tol > 0, "tol", "must be positive")
+        require(self.warm_mu_init > 0, "warm_mu_init", "must be positive")
+        require(self.warm_bound_push > 0, "warm_bound_push", "must be positive")
         for name in ("w_time", "w_goal", "w_heading", "w_stop", "w_dv", "w_ddelta", "w_ddt"):
             require(getattr(self, name) >= 0, name, "must be >= 0")
         require(self.replan_period > 0, "replan_period", "must be positive")

@@ -317,3 +317,12 @@ def test_hold_solves_when_the_robot_is_off_its_band_or_the_band_is_blocked(
 def test_hold_option_is_validated() -> None:
     with pytest.raises(ConfigError, match="hold"):
         TebPlanner(hold=-0.1)
+
+
+def test_warm_solver_options_are_validated() -> None:
+    """The warm solve's barrier start and bound push must be positive: refused in one line."""
+    for name in ("warm_mu_init", "warm_bound_push"):
+        for bad in (0.0, -1e-4):
+            with pytest.raises(ConfigError, match=f"{name}: must be positive") as err:
+                TebPlanner(**{name: bad})
+            assert "\n" not in str(err.value)
