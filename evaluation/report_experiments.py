@@ -60,7 +60,8 @@ ABLATION_ACTION_MAP: dict[str, str] = {
     "PathRL, second-difference map, 74k snapshot": "pathrl:checkpoint=sd74k",
     "PathRL, steering-relative map + arc extension, 110k": "pathrl:checkpoint=relative110k",
     "PathRL, same, fine-tuned: 0.75 m look-ahead, steering penalty": "pathrl:checkpoint=la45_ft",
-    "PathRL, same, continued on a static-weighted mix (shipped default)": "pathrl",
+    "PathRL, same recipe from scratch in self-play, continued on a static-weighted mix "
+    "(shipped default)": "pathrl",
 }
 """The first two rows are the final checkpoints of two runs that differ only in the map; the
 third is a snapshot of the second run chosen on validation seeds; the fourth is the final
@@ -68,9 +69,10 @@ model of a run that differs from the second only in the map (steering-relative),
 observation and the arc extension of its paths (110k env steps instead of 214k); the fifth
 fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m look-ahead, with the
 steering-change penalty and static24 in the scene mix; the sixth, the shipped default,
-continues the fifth's run for 87k env steps with static16 and static24 at 0.35 each of the
-mix. Each row runs with its own follower (``preferred_follower``: the fourth with the 0.75 m
-look-ahead chosen for it on validation seeds)."""
+trains the fourth's and fifth's recipe again from scratch in self-play (every robot of
+agents8 driven by the policy) and continues it for 87k env steps with static16 and static24
+at 0.35 each of the mix. Each row runs with its own follower (``preferred_follower``: the
+fourth with the 0.75 m look-ahead chosen for it on validation seeds)."""
 
 #: Ours, not the paper's method: the default policy with the host-side path shield
 #: (navkit.learned.shield), beside the policy alone and TEB (a classical planner that checks
@@ -296,10 +298,11 @@ def default_tables() -> tuple[TableSpec, ...]:
             "same reward, curriculum and SAC settings, seed 0, pure pursuit in training. The "
             "fifth fine-tunes the fourth for 90k env steps under pure pursuit with a 0.75 m "
             "look-ahead (instead of 0.45 m at 0.6 m/s), with a steering-change penalty of 40 per "
-            "rad and static24 in the scenes; the shipped default continues that run for 87k env "
-            "steps with static16 and static24 at 0.35 each of the scene mix. The fourth runs "
-            "here with the 0.75 m look-ahead too, chosen for it on validation seeds. All trained "
-            "here (see their model cards in the documentation's *Models* page).",
+            "rad and static24 in the scenes; the shipped default is the fourth's and fifth's "
+            "recipe trained again from scratch with self-play in every stage, continued for "
+            "87k env steps with static16 and static24 at 0.35 each of the scene mix. The fourth "
+            "runs here with the 0.75 m look-ahead too, chosen for it on validation seeds. All "
+            "trained here (see their model cards in the documentation's *Models* page).",
         ),
         TableSpec(
             "table7",

@@ -452,6 +452,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     s.add_argument("--results", required=True, type=Path, help="JSON written by evaluate --out")
     s.add_argument("--command", required=True, help="the command that makes it from scratch")
     s.add_argument("--notes", type=Path, default=None, help="Markdown file: the card's summary")
+    s.add_argument(
+        "--evaluation-command",
+        default="",
+        help="the evaluate command that made --results (default: one built from the families "
+        "and the largest n, which counts robot-episodes)",
+    )
     a = p.parse_args(argv)
     try:
         if a.command == "render":
@@ -504,7 +510,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                 p.error(f"ship: no file {need}")
         results = json.loads(a.results.read_text())
         summary = a.notes.read_text() if a.notes else ""
-        dst = ship(a.source, a.name, results, a.command, summary=summary)
+        dst = ship(
+            a.source,
+            a.name,
+            results,
+            a.command,
+            summary=summary,
+            evaluation_command=a.evaluation_command,
+        )
         print(f"shipped {dst}")
         return 0
     except ConfigError as exc:

@@ -39,10 +39,24 @@ def _planner(name: str) -> Any:
     return make_planner(planner_spec(name))
 
 
-def test_every_shipped_model_has_a_reference_and_every_reference_ships() -> None:
+def _made_by_its_config(name: str) -> bool:
+    """Whether shipped model ``name`` was trained by its bundled config (same config hash)."""
+    from navkit.learned import model_store
+    from navkit.learned.trainer import load_plan
+
+    algo, _, short = name.partition("/")
+    meta = model_store.read_metadata(model_store.model_folder(name), name)
+    own = load_plan(short, algo)[-1].config.to_mapping()
+    return meta.config_hash == model_store.content_hash(dict(own))
+
+
+def test_every_converted_model_has_a_reference_and_every_reference_ships() -> None:
+    """The reference covers the models converted from earlier checkpoints: every shipped model
+    but those trained by their own bundled config."""
     from navkit.learned.model_store import shipped_models
 
-    assert shipped_models() == MODELS
+    converted = [n for n in shipped_models() if not _made_by_its_config(n)]
+    assert converted == MODELS and "pathrl/default" not in MODELS
     assert sorted(_reference()["models"]) == MODELS
 
 

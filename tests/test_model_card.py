@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import gymnasium as gym
@@ -96,7 +97,8 @@ def test_every_shipped_card_is_rendered_from_its_records_and_names_its_command(
     assert card == model_card.render(name, meta, record)  # not edited by hand, not stale
     algo, _, short = name.partition("/")
     assert meta.algorithm == algo
-    assert f"```bash\nnavkit train {algo} --config {short}\n```" in card
+    command = rf"navkit train {algo} --config {re.escape(short)}( --seed {meta.seed})?"
+    assert re.search(rf"```bash\n{command}\n```", card)
     assert meta.seed is not None and meta.env_steps and meta.wall_time_s and meta.command
     assert f"{meta.env_steps:,} env steps" in card
     results = record["evaluations"][0]["results"]

@@ -109,11 +109,21 @@ def test_peers_option() -> None:
         if p.stem != "quick"
     ],
 )
-def test_shipped_configs_say_straight_peers(name: str) -> None:
-    """The shipped models were trained with straight-line peers: every run of their configs
-    says so."""
+def test_shipped_configs_say_how_their_peers_were_driven(name: str) -> None:
+    """``pathrl/default`` was trained in self-play from its config (the config's hash is the
+    shipped model's); the other shipped models with straight-line peers, and every run of
+    their configs says so."""
+    from navkit.learned import model_store
+
     algo, model = name.split("/")
-    assert {lk.config.run.peers for lk in load_plan(model, algo)} == {"straight"}
+    plan = load_plan(model, algo)
+    if name == "pathrl/default":
+        assert {lk.config.run.peers for lk in plan} == {"self_play"}
+        meta = model_store.read_metadata(model_store.model_folder(name), name)
+        own = plan[-1].config.to_mapping()
+        assert meta.config_hash == model_store.content_hash(dict(own))
+    else:
+        assert {lk.config.run.peers for lk in plan} == {"straight"}
 
 
 @pytest.mark.slow

@@ -43,7 +43,7 @@ def test_bundled_config_loads_and_its_runs_fit_together(algo: str, name: str) ->
             assert prev.config.network == lk.config.network
 
 
-def test_the_default_pathrl_config_replays_the_shipped_models_chain() -> None:
+def test_the_default_pathrl_config_is_the_shipped_models_three_stages() -> None:
     plan = tr.load_plan("default", "pathrl")
     relative, tuned, own = (lk.config for lk in plan)
     assert [lk.carry for lk in plan] == [None, "weights", "checkpoint"]
@@ -53,8 +53,11 @@ def test_the_default_pathrl_config_replays_the_shipped_models_chain() -> None:
     for cfg in (tuned, own):
         assert cfg.env.follower == "pure_pursuit:lookahead_min=0.45,lookahead_max=1.0"
         assert cfg.env.steer_change_penalty == 40.0
-    assert tuned.run.total_env_steps + own.run.total_env_steps == 90_000 + 87_312
+    assert tuned.run.total_env_steps == 90_000 and own.run.total_env_steps == 87_000
     assert own.run.curriculum[0].weights == (0.35, 0.35, 0.15, 0.05, 0.10)
+    # every stage in self-play: the policy drives every robot of agents8
+    assert all(lk.config.run.peers == "self_play" for lk in plan)
+    assert all("agents8" in st.families for lk in plan for st in lk.config.run.curriculum[-1:])
     # the shipped model was trained with this environment config
     meta = model_store.read_metadata(model_store.STORE_ROOT / "pathrl" / "default", "pathrl")
     for k in tr.POLICY_ENV_KEYS["pathrl"]:
