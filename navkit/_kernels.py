@@ -86,62 +86,22 @@ def laser_scan(
     max_range: float,
 ) -> FloatArray:  # pragma: no cover - compiled
     """Ranges [m] of beams at ``angles`` (robot frame) from the sensor pose, against discs
-    ``(M, 3)``, oriented boxes ``(K, 5)`` and, if ``walls``, the arena's inside walls."""
-    nb = angles.shape[0]
-    out = np.full(nb, max_range)
-    ct = math.cos(theta)
-    st = math.sin(theta)
-    ux = np.empty(nb)
-    uy = np.empty(nb)
-    for b in range(nb):
-        ca = math.cos(angles[b])
-        sa = math.sin(angles[b])
-        ux[b] = ct * ca - st * sa
-        uy[b] = st * ca + ct * sa
-    half_fov = max(abs(angles[0]), abs(angles[nb - 1]))
-    for m in range(circles.shape[0]):
-        cx = circles[m, 0] - ox
-        cy = circles[m, 1] - oy
-        r = circles[m, 2]
-        d2 = cx * cx + cy * cy
-        if d2 < r * r:
-            out[:] = 0.0
-            return out
-        d = math.sqrt(d2)
-        if d - r >= max_range:
-            continue
-        if half_fov <= 0.5 * math.pi and ct * cx + st * cy + r <= 0.0:
-            continue  # entirely behind the sensor
-        c2 = d2 - r * r
-        for b in range(nb):
-            proj = ux[b] * cx + uy[b] * cy
-            if proj <= 0.0:
-                continue
-            disc = proj * proj - c2
-            if disc < 0.0:
-                continue
-            t = proj - math.sqrt(disc)
-            if t < out[b]:
-                out[b] = t
-    for k in range(rects.shape[0]):
-        if _scan_rect(out, ux, uy, ox, oy, rects, k, max_range):
-            out[:] = 0.0
-            return out
-    if walls:
-        for b in range(nb):
-            t = math.inf
-            if ux[b] > 0.0:
-                t = (width - ox) / ux[b]
-            elif ux[b] < 0.0:
-                t = -ox / ux[b]
-            if uy[b] > 0.0:
-                t = min(t, (height - oy) / uy[b])
-            elif uy[b] < 0.0:
-                t = min(t, -oy / uy[b])
-            t = max(t, 0.0)
-            if t < out[b]:
-                out[b] = t
-    return out
+    ``(M, 3)``, oriented boxes ``(K, 5)`` and, if ``walls``, the arena's inside walls:
+    :func:`laser_scan_discs` without extra discs (the same operations in the same order)."""
+    return laser_scan_discs(
+        ox,
+        oy,
+        theta,
+        angles,
+        circles,
+        np.empty((0, 2)),
+        np.empty(0),
+        rects,
+        width,
+        height,
+        walls,
+        max_range,
+    )
 
 
 @njit(cache=True, fastmath=False)
@@ -159,9 +119,10 @@ def laser_scan_discs(
     walls: bool,
     max_range: float,
 ) -> FloatArray:  # pragma: no cover - compiled
-    """:func:`laser_scan` with more discs, centres ``disc_pos (N, 2)`` and radii ``disc_rad
-    (N,)`` [m] (the moving agents), after ``circles``: the ranges of :func:`laser_scan` of
-    ``circles`` with the discs' rows appended, without building that array."""
+    """Ranges [m] of beams at ``angles`` (robot frame) from the sensor pose, against discs
+    ``circles (M, 3)`` and more discs, centres ``disc_pos (N, 2)`` and radii ``disc_rad (N,)``
+    [m] (the moving agents, without building one array of both), oriented boxes ``(K, 5)`` and,
+    if ``walls``, the arena's inside walls."""
     nb = angles.shape[0]
     out = np.full(nb, max_range)
     ct = math.cos(theta)
