@@ -24,6 +24,8 @@ Parameter counts: :func:`count_parameters`.
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from typing import Any
 
 import gymnasium as gym
@@ -104,3 +106,56 @@ def policy_kwargs(
     if fused_adam:
         kw["optimizer_kwargs"] = {"fused": True}
     return kw
+
+
+_ROWWISE_NAMES = ("linear", "conv2d", "tanh", "exp", "sigmoid", "log", "softplus")
+"""The torch functions :func:`batch_invariant_forward` applies one row at a time: the CPU
+kernels whose result for one sample depends on the batch size (BLAS picks gemv for one row
+and a blocked gemm for several; conv2d picks oneDNN or im2col+gemm by shape; transcendental
+elementwise ops use SIMD code on full vectors and scalar code on the tail)."""
+
+
+@contextlib.contextmanager
+def batch_invariant_forward(batch: int) -> Iterator[None]:
+    """Within this context a torch forward of a batch of ``batch`` samples gives, sample for
+    sample, bit-identical outputs to ``batch`` forwards of one sample.
+
+    A :class:`torch.overrides.TorchFunctionMode` runs every call of the functions of
+    :data:`_ROWWISE_NAMES` whose input (its first argument, not a parameter) has ``batch``
+    rows as ``batch`` calls on one-row slices, which are exactly the calls a batch-1 forward
+    makes; every other op (additions, products, ReLU, clamps, concatenation, reshapes) is
+    exact elementwise or a copy and runs batched. What stays batched is the Python and
+    stable-baselines3 overhead around the ops (input conversion, module calls, the action
+    distribution), which costs more than the ops at batch 1. Tested against per-sample
+    forwards of the shipped PathRL, PPO, SAC and PSD models
+    (``tests/test_batched_planning.py``)."""
+    from torch.overrides import TorchFunctionMode
+
+    rowwise = {
+        F.linear,
+        F.conv2d,
+        torch.conv2d,
+        *(getattr(torch, n) for n in _ROWWISE_NAMES if hasattr(torch, n)),
+        *(getattr(torch.Tensor, n) for n in _ROWWISE_NAMES if hasattr(torch.Tensor, n)),
+        F.softplus,
+    }
+
+    class _Rowwise(TorchFunctionMode):
+        def __torch_function__(
+            self, func: Any, types: Any, args: Any = (), kwargs: Any = None
+        ) -> Any:
+            kwargs = kwargs or {}
+            x = args[0] if args else None
+            if (
+                batch > 1
+                and func in rowwise
+                and isinstance(x, torch.Tensor)
+                and not isinstance(x, nn.Parameter)
+                and x.dim() >= 1
+                and x.shape[0] == batch
+            ):
+                return torch.cat([func(x[k : k + 1], *args[1:], **kwargs) for k in range(batch)])
+            return func(*args, **kwargs)
+
+    with _Rowwise():
+        yield

@@ -238,9 +238,9 @@ class PathRLPlanner(Planner):
     def act_batch(self, policy_obs: list[dict[str, np.ndarray]]) -> FloatArray:
         """:meth:`act` of every policy observation in one forward, ``(N, 3)``; row ``k`` is
         bit-identical to ``act(policy_obs[k])``
-        (:func:`navkit.learned.velocity_planners.batch_invariant_forward`)."""
+        (:func:`navkit.learned.networks.batch_invariant_forward`)."""
         import torch
-        from navkit.learned.velocity_planners import batch_invariant_forward
+        from navkit.learned.networks import batch_invariant_forward
 
         n = len(policy_obs)
         with torch.no_grad(), batch_invariant_forward(n):

@@ -17,9 +17,9 @@ both.
 Batched planning (:meth:`navkit.planning.Planner.plan_batch`): copies of one loaded planner
 with ``deterministic`` actions share a :meth:`~VelocityPolicyPlanner.batch_key`, and the host
 runs one policy forward for all the robots that act at the same step. The forward runs under
-:func:`batch_invariant_forward`, so each robot's action is bit-identical to its own batch-1
-forward; sampled actions (``deterministic=False``) draw from torch's global generator in
-robot order and are never batched.
+:func:`navkit.learned.networks.batch_invariant_forward`, so each robot's action is
+bit-identical to its own batch-1 forward; sampled actions (``deterministic=False``) draw
+from torch's global generator in robot order and are never batched.
 
 ``torch_threads`` (default 1) sets torch's process-wide intra-op thread count when the
 policy is loaded: on this 2-core machine a batch-1 forward pass with 2 threads was 100 times
@@ -28,11 +28,10 @@ slower than with 1 when the cores were busy (OpenMP spin-waiting); 0 leaves torc
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import functools
 import uuid
-from collections.abc import Hashable, Iterator, Mapping
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, ClassVar
@@ -139,62 +138,6 @@ def load_policy(
     return LoadedPolicy(model, env_cfg, ck.metadata, ck.weights)
 
 
-_ROWWISE_NAMES = ("linear", "conv2d", "tanh", "exp", "sigmoid", "log", "softplus")
-"""The torch functions :func:`batch_invariant_forward` applies one row at a time: the CPU
-kernels whose result for one sample depends on the batch size (BLAS picks gemv for one row
-and a blocked gemm for several; conv2d picks oneDNN or im2col+gemm by shape; transcendental
-elementwise ops use SIMD code on full vectors and scalar code on the tail)."""
-
-
-@contextlib.contextmanager
-def batch_invariant_forward(batch: int) -> Iterator[None]:
-    """Within this context a torch forward of a batch of ``batch`` samples gives, sample for
-    sample, bit-identical outputs to ``batch`` forwards of one sample.
-
-    A :class:`torch.overrides.TorchFunctionMode` runs every call of the functions of
-    :data:`_ROWWISE_NAMES` whose input (its first argument, not a parameter) has ``batch``
-    rows as ``batch`` calls on one-row slices, which are exactly the calls a batch-1 forward
-    makes; every other op (additions, products, ReLU, clamps, concatenation, reshapes) is
-    exact elementwise or a copy and runs batched. What stays batched is the Python and
-    stable-baselines3 overhead around the ops (input conversion, module calls, the action
-    distribution), which costs more than the ops at batch 1. Tested against per-sample
-    forwards of the shipped PathRL, PPO, SAC and PSD models
-    (``tests/test_batched_planning.py``)."""
-    import torch
-    from torch import nn
-    from torch.nn import functional as F
-    from torch.overrides import TorchFunctionMode
-
-    rowwise = {
-        F.linear,
-        F.conv2d,
-        torch.conv2d,
-        *(getattr(torch, n) for n in _ROWWISE_NAMES if hasattr(torch, n)),
-        *(getattr(torch.Tensor, n) for n in _ROWWISE_NAMES if hasattr(torch.Tensor, n)),
-        F.softplus,
-    }
-
-    class _Rowwise(TorchFunctionMode):
-        def __torch_function__(
-            self, func: Any, types: Any, args: Any = (), kwargs: Any = None
-        ) -> Any:
-            kwargs = kwargs or {}
-            x = args[0] if args else None
-            if (
-                batch > 1
-                and func in rowwise
-                and isinstance(x, torch.Tensor)
-                and not isinstance(x, nn.Parameter)
-                and x.dim() >= 1
-                and x.shape[0] == batch
-            ):
-                return torch.cat([func(x[k : k + 1], *args[1:], **kwargs) for k in range(batch)])
-            return func(*args, **kwargs)
-
-    with _Rowwise():
-        yield
-
-
 _ACTION_SPACE = spaces.Box(-1.0, 1.0, (2,), dtype=np.float32)
 """The velocity action (v, delta) in [-1, 1]^2."""
 
@@ -276,7 +219,9 @@ class VelocityPolicyPlanner(Planner):
         self, planners: list[Planner], observations: list[Observation]
     ) -> list[PlanResult]:
         """Every planner's frame history and action scaling, one policy forward (this
-        planner's policy, under :func:`batch_invariant_forward`)."""
+        planner's policy, under :func:`navkit.learned.networks.batch_invariant_forward`)."""
+        from navkit.learned.networks import batch_invariant_forward
+
         peers = [p for p in planners if isinstance(p, VelocityPolicyPlanner)]
         if len(peers) != len(planners):
             raise TypeError(f"{self.algo}: plan_batch got a planner of another class")
