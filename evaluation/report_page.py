@@ -9,7 +9,7 @@ from typing import Any
 from navkit.evaluation.report_experiments import Availability, ReportConfig, TableSpec
 from navkit.evaluation.report_paper import PAPER_BY_TABLE, SCEN_LABELS, PaperCells
 from navkit.evaluation.stats import Interval
-from navkit.evaluation.tables import ResultsTable, TableRow
+from navkit.evaluation.tables import ResultsTable, TableRow, format_interval, format_n
 
 
 def _iv(row: TableRow, col: str) -> Interval:
@@ -60,19 +60,8 @@ def table_markdown(
                         + (" (see *Not available*)." if listed else f" ({why}).")
                     )
                 continue
-            cells = [
-                _label(spec, s),
-                label,
-                f"{r.n} ({r.n_seeds} seeds)" if r.n_seeds > 1 else str(r.n),
-            ]
-            a, b = ("{", "}") if r.n_seeds > 1 else ("[", "]")
-            for c in spec.columns:
-                iv, d = _iv(r, c), _digits(c)
-                cells.append(
-                    "n/a"
-                    if iv.n == 0 or not math.isfinite(iv.estimate)
-                    else f"{iv.estimate:.{d}f} {a}{iv.low:.{d}f}, {iv.high:.{d}f}{b}"
-                )
+            cells = [_label(spec, s), label, format_n(r)]
+            cells += [format_interval(_iv(r, c), _digits(c), r.n_seeds) for c in spec.columns]
             cells += [_fmt_paper(paper.get(c), c) for c in spec.columns]
             lines.append("| " + " | ".join(cells) + " |")
             parts = []

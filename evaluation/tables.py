@@ -300,7 +300,7 @@ def _fmt(x: float, digits: int) -> str:
     return "n/a" if not math.isfinite(x) else f"{x:.{digits}f}"
 
 
-def _fmt_ci(iv: Interval, digits: int, seeds: int = 1) -> str:
+def format_interval(iv: Interval, digits: int, seeds: int = 1) -> str:
     """``value [low, high]``; over several seeds ``value {low, high}`` (their spread)."""
     if iv.n == 0 or not math.isfinite(iv.estimate):
         return "n/a"
@@ -308,7 +308,8 @@ def _fmt_ci(iv: Interval, digits: int, seeds: int = 1) -> str:
     return f"{iv.estimate:.{digits}f} {a}{iv.low:.{digits}f}, {iv.high:.{digits}f}{b}"
 
 
-def _fmt_n(r: TableRow) -> str:
+def format_n(r: TableRow) -> str:
+    """N of a row: robot-episodes, with the seeds a seed-mean row pools."""
     return f"{r.n} ({r.n_seeds} seeds)" if r.n_seeds > 1 else str(r.n)
 
 
@@ -321,11 +322,11 @@ def _headers(table: ResultsTable) -> list[str]:
 
 
 def _cells(table: ResultsTable, r: TableRow) -> list[str]:
-    cells = [r.scenario, r.planner, _fmt_n(r), _fmt_ci(r.succ, 3, r.n_seeds)]
+    cells = [r.scenario, r.planner, format_n(r), format_interval(r.succ, 3, r.n_seeds)]
     for m in table.metrics:
         iv = r.metrics[m.label]
         cells.append(
-            _fmt_ci(iv, m.digits, r.n_seeds) + (f" n={iv.n}" if m.over == "success" else "")
+            format_interval(iv, m.digits, r.n_seeds) + (f" n={iv.n}" if m.over == "success" else "")
         )
     cells.append(f"{_fmt(r.latency_mean_ms, 2)} / {_fmt(r.latency_p95_ms, 2)}")
     cells.append(_err_cell(r))
@@ -406,7 +407,7 @@ def format_latex(table: ResultsTable, caption: str = "Performance of the planner
         cells = [
             _tex(r.scenario) if r.scenario != prev else "",
             _tex(r.planner),
-            _fmt_n(r),
+            format_n(r),
             _tex_ci(r.succ, 3, r.n_seeds),
         ]
         prev = r.scenario
