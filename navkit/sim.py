@@ -250,21 +250,31 @@ class Simulation:
         once per step (every robot's observation needs the others')."""
         if self._table_step != self.steps:
             cfg = self.robot_config
-            off, length, width = cfg.center_offset, cfg.length, cfg.width
-            rows = []
-            vrows = []
-            for r in self.robots:
-                s = r.state
-                c, sn = math.cos(s.theta), math.sin(s.theta)
-                # robot.footprint_box's values, one array for all robots
-                rows.append((s.x + off * c, s.y + off * sn, length, width, s.theta))
-                vrows.append((s.v * c, s.v * sn))
+            centres, vel = self._centres_and_velocities()
+            rows = [
+                (cx, cy, cfg.length, cfg.width, r.state.theta)
+                for (cx, cy), r in zip(centres, self.robots, strict=True)
+            ]
             self._table = (
                 np.array(rows, dtype=float).reshape(-1, 5),
-                np.array(vrows, dtype=float).reshape(-1, 2),
+                np.array(vel, dtype=float).reshape(-1, 2),
             )
             self._table_step = self.steps
         return self._table
+
+    def _centres_and_velocities(
+        self,
+    ) -> tuple[list[tuple[float, float]], list[tuple[float, float]]]:
+        """Footprint centres [m] (``robot.footprint_box``'s) and velocities [m/s] of all robots."""
+        off = self.robot_config.center_offset
+        centres = []
+        vel = []
+        for r in self.robots:
+            s = r.state
+            c, sn = math.cos(s.theta), math.sin(s.theta)
+            centres.append((s.x + off * c, s.y + off * sn))
+            vel.append((s.v * c, s.v * sn))
+        return centres, vel
 
     def _others(self, i: int) -> np.ndarray:
         mask = np.array(self.active)
@@ -403,14 +413,7 @@ class Simulation:
             return ExternalAgents()
         if all(act):
             if self._table_step != self.steps:  # the centres and velocities alone
-                off = self.robot_config.center_offset
-                pos = []
-                vel = []
-                for r in self.robots:
-                    s = r.state
-                    c, sn = math.cos(s.theta), math.sin(s.theta)
-                    pos.append((s.x + off * c, s.y + off * sn))
-                    vel.append((s.v * c, s.v * sn))
+                pos, vel = self._centres_and_velocities()
                 return ExternalAgents(
                     np.array(pos, dtype=float), np.array(vel, dtype=float), self._robot_radii.copy()
                 )
