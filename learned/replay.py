@@ -24,6 +24,7 @@ data the ring buffer is about to overwrite (SB3's rule).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -31,6 +32,20 @@ import numpy as np
 from gymnasium import spaces
 from stable_baselines3.common.buffers import BaseBuffer, DictReplayBuffer
 from stable_baselines3.common.type_aliases import DictReplayBufferSamples
+
+
+@dataclasses.dataclass(frozen=True)
+class _Step:
+    """One slot's transition waiting for its n-step return (:class:`FrameReplayBuffer`)."""
+
+    obs_ids: np.ndarray
+    next_ids: np.ndarray
+    obs: dict[str, np.ndarray]
+    next_obs: dict[str, np.ndarray]
+    action: np.ndarray
+    reward: float
+    done: bool
+    timeout: bool
 
 
 class DictNStepReplayBuffer(DictReplayBuffer):
@@ -121,6 +136,18 @@ class FrameReplayBuffer(DictReplayBuffer):
         (self-play: the robots that did not decide at a step), with the action of
         ``info["decision_action"]`` when given (the action the decision was made with).
         Without it one column per env slot, as SB3's buffers.
+    :param n_steps: with ``flat``, n-step returns (the rule of :class:`DictNStepReplayBuffer`)
+        made when they are stored: a slot's transitions wait in a window of ``n_steps``; when
+        it is full its oldest leaves as ``(s_t, a_t, R, s'_{t+n-1}, done, gamma^n)`` with
+        ``R = sum_i gamma^i r_{t+i}``, and when the slot's episode ends (done, terminal or
+        time-out) every waiting transition leaves with the window up to that end
+        (``gamma^(k+1)``, the end's done and time-out). A flat buffer interleaves several
+        slots' transitions, so the n-step window of :class:`DictNStepReplayBuffer` (the
+        next ``n`` rows of a column) would mix robots; stored returns cost one float per
+        transition (``discounts``). Windows still waiting when a buffer is loaded from a
+        file (a resumed run starts new episodes) are stored as time-outs at their last
+        transition. ``1``: one-step transitions, as without it.
+    :param gamma: discount per decision (with ``n_steps`` > 1).
     """
 
     def __init__(
@@ -134,12 +161,24 @@ class FrameReplayBuffer(DictReplayBuffer):
         handle_timeout_termination: bool = True,
         frame_ratio: float = 1.25,
         flat: bool = False,
+        n_steps: int = 1,
+        gamma: float = 0.99,
     ) -> None:
         BaseBuffer.__init__(self, buffer_size, observation_space, action_space, device, n_envs)
         if optimize_memory_usage:
             raise NotImplementedError("FrameReplayBuffer: optimize_memory_usage=True")
         if frame_ratio < 1.0:
             raise ValueError(f"frame_ratio: must be >= 1, got {frame_ratio}")
+        if n_steps < 1:
+            raise ValueError(f"n_steps: must be >= 1, got {n_steps}")
+        if n_steps > 1 and not flat:
+            raise ValueError(
+                "n_steps > 1 needs flat=True (one column per env: DictNStepReplayBuffer)"
+            )
+        if not 0.0 < gamma <= 1.0:
+            raise ValueError(f"gamma: must be in (0, 1], got {gamma}")
+        self.n_steps = int(n_steps)
+        self.gamma = float(gamma)
         assert isinstance(self.obs_shape, dict)
         self.optimize_memory_usage = False
         self.handle_timeout_termination = handle_timeout_termination
@@ -170,13 +209,17 @@ class FrameReplayBuffer(DictReplayBuffer):
         self.rewards = np.zeros((n, c), dtype=np.float32)
         self.dones = np.zeros((n, c), dtype=np.float32)
         self.timeouts = np.zeros((n, c), dtype=np.float32)
+        self.discounts = np.zeros((n, c), dtype=np.float32) if self.n_steps > 1 else None
         self._last_next: list[tuple[np.ndarray, np.ndarray] | None] = [None] * n_envs
+        self._window: list[list[_Step]] = [[] for _ in range(n_envs)]
+        """Per slot, its transitions waiting for their n-step return (``n_steps`` > 1)."""
 
     # -- memory --------------------------------------------------------------------------
     def nbytes(self) -> int:
         """Bytes of the stored arrays (what a filled buffer holds)."""
         arrays = [self.frames, self.obs_ids, self.next_ids, self.actions, self.rewards]
         arrays += [self.dones, self.timeouts, *self.observations.values()]
+        arrays += [] if self.discounts is None else [self.discounts]
         arrays += list(self.next_observations.values())
         return int(sum(a.nbytes for a in arrays))
 
@@ -221,26 +264,73 @@ class FrameReplayBuffer(DictReplayBuffer):
         for e in range(self.n_envs):
             if self.flat and not infos[e].get("transition", True):
                 continue
-            col = 0 if self.flat else e
             cm, ncm = obs["costmap"][e], next_obs["costmap"][e]
             oid = self._store(cm, self._last_next[e])
             nid = self._store(ncm, (oid, cm))
             self._last_next[e] = (nid, np.array(ncm))
-            self.obs_ids[self.pos, col] = oid
-            self.next_ids[self.pos, col] = nid
-            for k in self.observations:
-                self.observations[k][self.pos, col] = obs[k][e]
-                self.next_observations[k][self.pos, col] = next_obs[k][e]
             act = infos[e].get("decision_action") if self.flat else None
-            self.actions[self.pos, col] = action[e] if act is None else act
-            self.rewards[self.pos, col] = reward[e]
-            self.dones[self.pos, col] = done[e]
-            if self.handle_timeout_termination:
-                self.timeouts[self.pos, col] = infos[e].get("TimeLimit.truncated", False)
-            if self.flat:
-                self._advance_pos()
+            timeout = bool(self.handle_timeout_termination) and bool(
+                infos[e].get("TimeLimit.truncated", False)
+            )
+            step = _Step(
+                oid,
+                nid,
+                {k: np.array(obs[k][e]) for k in self.observations},
+                {k: np.array(next_obs[k][e]) for k in self.observations},
+                np.array(action[e] if act is None else act),
+                float(reward[e]),
+                bool(done[e]),
+                timeout,
+            )
+            if self.n_steps == 1:
+                self._write(0 if self.flat else e, step, step, step.reward, 1)
+                if self.flat:
+                    self._advance_pos()
+                continue
+            window = self._window[e]
+            window.append(step)
+            if step.done or timeout:
+                while window:
+                    self._leave(window)
+            elif len(window) == self.n_steps:
+                self._leave(window)
         if not self.flat:
             self._advance_pos()
+
+    def _leave(self, window: list[_Step]) -> None:
+        """Store the oldest transition of a slot's n-step ``window`` (flat layout)."""
+        ret = sum(self.gamma**i * s.reward for i, s in enumerate(window))
+        self._write(0, window[0], window[-1], ret, len(window))
+        window.pop(0)
+        self._advance_pos()
+
+    def _write(self, col: int, first: _Step, last: _Step, ret: float, k: int) -> None:
+        """Row ``pos`` of column ``col``: ``first``'s observation and action, ``last``'s next
+        observation, done and time-out, return ``ret`` over ``k`` decisions."""
+        self.obs_ids[self.pos, col] = first.obs_ids
+        self.next_ids[self.pos, col] = last.next_ids
+        for key in self.observations:
+            self.observations[key][self.pos, col] = first.obs[key]
+            self.next_observations[key][self.pos, col] = last.next_obs[key]
+        self.actions[self.pos, col] = first.action
+        self.rewards[self.pos, col] = ret
+        self.dones[self.pos, col] = last.done
+        self.timeouts[self.pos, col] = last.timeout
+        if self.discounts is not None:
+            self.discounts[self.pos, col] = self.gamma**k
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """A loaded buffer (a resumed run) stores its waiting windows as time-outs: the
+        run's environments start new episodes, which must not join them."""
+        self.__dict__.update(state)
+        self.__dict__.setdefault("n_steps", 1)
+        self.__dict__.setdefault("discounts", None)
+        windows = self.__dict__.setdefault("_window", [[] for _ in range(self.n_envs)])
+        for window in windows:
+            if window:
+                window[-1] = dataclasses.replace(window[-1], timeout=True)
+            while window:
+                self._leave(window)
 
     def _advance_pos(self) -> None:
         self.pos += 1
@@ -281,10 +371,14 @@ class FrameReplayBuffer(DictReplayBuffer):
         assert isinstance(obs_n, dict) and isinstance(nxt_n, dict)
         dones = self.dones[batch_inds, env_inds] * (1 - self.timeouts[batch_inds, env_inds])
         rewards = self.rewards[batch_inds, env_inds].reshape(-1, 1)
+        extra = {}
+        if self.discounts is not None:
+            extra["discounts"] = self.to_torch(self.discounts[batch_inds, env_inds][:, None])
         return DictReplayBufferSamples(
             observations={k: self.to_torch(v) for k, v in obs_n.items()},
             actions=self.to_torch(self.actions[batch_inds, env_inds]),
             next_observations={k: self.to_torch(v) for k, v in nxt_n.items()},
             dones=self.to_torch(dones.reshape(-1, 1)),
             rewards=self.to_torch(self._normalize_reward(rewards, env)),
+            **extra,
         )

@@ -154,7 +154,7 @@ class RunConfig:
     """The other robots of a multi-robot scene (``agents8``): ``self_play`` drives every
     robot by the policy being trained and feeds every robot's transitions to the learner
     (:class:`navkit.learned.multi_env.SelfPlayVecEnv`, the ``n_envs`` scenes in this
-    process; SAC with one-step returns, PPO and PSD with the rollout mask of
+    process; SAC's n-step returns made per robot, PPO and PSD with the rollout mask of
     :mod:`navkit.learned.ppo_selfplay`); ``straight``: robot 0 is the learner's, the others
     follow straight lines to their goals. Only used when a stage samples such a family."""
 
@@ -192,9 +192,9 @@ class SACConfig:
 
     learning_rate: float = 3e-4
     buffer_size: int = 60_000
-    """Transitions kept: about 9 KB each with one-step returns (PathRL's 3 x 84 x 84 frames,
-    each stored once: :class:`navkit.learned.replay.FrameReplayBuffer`), 42 KB with
-    ``n_steps > 1`` (full stacks of obs and next_obs)."""
+    """Transitions kept: about 9 KB each with one-step returns or in self-play (PathRL's
+    3 x 84 x 84 frames, each stored once: :class:`navkit.learned.replay.FrameReplayBuffer`),
+    42 KB with ``n_steps > 1`` without self-play (full stacks of obs and next_obs)."""
     batch_size: int = 256
     gamma: float = 0.99
     tau: float = 0.005
@@ -332,11 +332,6 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
                 hint = " (run.peers: self_play trains on every robot of such a scene)"
             raise ConfigError(f"{where}: {key}: {e}{hint}") from None
     cfg = TrainConfig(algo, run, env, network, sac, ppo)
-    if sac is not None and sac.n_steps > 1 and self_play_slots(cfg):
-        raise ConfigError(
-            f"{where}: run.peers: self_play stores each robot's decisions one after the "
-            f"other (one-step returns); sac.n_steps is {sac.n_steps} (set 1, or peers: straight)"
-        )
     return cfg
 
 
@@ -547,13 +542,17 @@ def build_model(cfg: TrainConfig, env: Any) -> Any:
     else:
         assert cfg.sac is not None
         kw = policy_kwargs(n.features_dim, n.net_arch, cfg.sac.shared_encoder, n.channels)
-        if cfg.sac.n_steps == 1:
+        flat = self_play_slots(cfg) > 0
+        if cfg.sac.n_steps == 1 or flat:
             from navkit.learned.replay import FrameReplayBuffer
 
             extra = {
                 "replay_buffer_class": FrameReplayBuffer,
-                "replay_buffer_kwargs": {"flat": self_play_slots(cfg) > 0},
+                "replay_buffer_kwargs": {"flat": flat},
             }
+            if cfg.sac.n_steps > 1:
+                more = {"n_steps": cfg.sac.n_steps, "gamma": cfg.sac.gamma}
+                extra["replay_buffer_kwargs"] |= more
         else:
             from navkit.learned.replay import DictNStepReplayBuffer
 

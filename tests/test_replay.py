@@ -272,3 +272,127 @@ def test_frame_buffer_flat_keeps_only_the_marked_transitions() -> None:
     assert buf.rewards[:2, 0].tolist() == [2.0, 3.0]
     assert np.allclose(buf.actions[1, 0], act[2])
     assert buf.frames_written == 4  # per stored transition: its zero frame and its one frame
+
+
+# -- FrameReplayBuffer, flat, n-step returns -------------------------------------------------
+
+
+class _Recorder:
+    """Takes SB3's add arguments and keeps each env's transitions in order."""
+
+    def __init__(self, n_envs: int) -> None:
+        self.steps: list[list[tuple[bytes, float, bool, bool, np.ndarray]]] = [
+            [] for _ in range(n_envs)
+        ]
+
+    def add(self, obs: Any, nxt: Any, act: Any, rew: Any, done: Any, infos: Any) -> None:
+        for e, steps in enumerate(self.steps):
+            timeout = bool(infos[e].get("TimeLimit.truncated", False))
+            steps.append(
+                (act[e].tobytes(), float(rew[e]), bool(done[e]), timeout, nxt["costmap"][e])
+            )
+
+
+def _expected_nstep(rec: _Recorder, n: int, gamma: float) -> dict[bytes, tuple]:
+    """Per action (unique): return, next frames, done (terminal, not time-out), discount,
+    with the window cut at the env's episode end; transitions whose window is still open at
+    the end of the record are left out (they have not been stored)."""
+    out: dict[bytes, tuple] = {}
+    for steps in rec.steps:
+        for t in range(len(steps)):
+            ret = 0.0
+            for k in range(n):
+                if t + k >= len(steps):
+                    break
+                _, r, d, to, ncm = steps[t + k]
+                ret += gamma**k * r
+                if d or to or k == n - 1:
+                    out[steps[t][0]] = (ret, ncm, float(d and not to), gamma ** (k + 1))
+                    break
+    return out
+
+
+def test_flat_buffer_stores_each_slots_own_n_step_returns() -> None:
+    """Three slots interleaved in one column: every stored transition carries the n-step
+    return, next observation, done and discount of its own slot's sequence (computed by
+    hand), never another slot's; the transitions still waiting are the open windows."""
+    from navkit.learned.replay import FrameReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    n, gamma = 3, 0.9
+    buf = FrameReplayBuffer(
+        500, obs_space, act_space, device="cpu", n_envs=3, flat=True, n_steps=n, gamma=gamma
+    )
+    rec = _Recorder(3)
+    _fill([buf, rec], 3, 41, seed=11)
+    expected = _expected_nstep(rec, n, gamma)
+    waiting = sum(len(w) for w in buf._window)
+    assert buf.pos == len(expected) == 3 * 41 - waiting
+    assert 0 < waiting <= 3 * (n - 1)
+    assert buf.discounts is not None
+    ks = set()
+    for i in range(buf.pos):
+        ret, ncm, done, disc = expected[buf.actions[i, 0].tobytes()]
+        assert buf.rewards[i, 0] == pytest.approx(ret, rel=1e-5, abs=1e-6)
+        stored_done = buf.dones[i, 0] * (1 - buf.timeouts[i, 0])
+        assert stored_done == done
+        assert buf.discounts[i, 0] == pytest.approx(disc, rel=1e-6)
+        frames = buf.frames[buf.next_ids[i, 0] % buf.frame_capacity]
+        assert np.array_equal(frames, ncm)
+        ks.add(round(np.log(disc) / np.log(gamma)))
+    assert ks == {1, 2, 3}  # windows cut by episode ends and full ones
+    np.random.seed(0)  # noqa: NPY002
+    s = buf.sample(64)  # the critic's discount comes with every sample
+    assert s.discounts is not None
+    k = np.log(s.discounts.numpy()) / np.log(gamma)
+    assert np.allclose(k, np.round(k), atol=1e-4) and k.max() <= n + 1e-4
+
+
+def test_flat_buffer_one_step_is_the_plain_flat_buffer() -> None:
+    """``n_steps=1`` stores exactly what the buffer stores without n-step returns, and its
+    samples carry no discounts (the learner's gamma)."""
+    from navkit.learned.replay import FrameReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    a = FrameReplayBuffer(100, obs_space, act_space, device="cpu", n_envs=2, flat=True)
+    b = FrameReplayBuffer(100, obs_space, act_space, device="cpu", n_envs=2, flat=True, n_steps=1)
+    _fill([a, b], 2, 30, seed=3)
+    assert a.pos == b.pos == 60 and b.discounts is None
+    np.random.seed(1)  # noqa: NPY002
+    sa = a.sample(16)
+    np.random.seed(1)  # noqa: NPY002
+    sb = b.sample(16)
+    _same_samples(sa, sb)
+    assert sb.discounts is None
+
+
+def test_loaded_flat_buffer_stores_its_open_windows_as_time_outs() -> None:
+    """A buffer read back from its file (a resumed run) stores the transitions still waiting
+    for their return as time-outs at their last transition (bootstrapped, not terminal); the
+    buffer it was written from keeps waiting."""
+    import pickle
+
+    from navkit.learned.replay import FrameReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    buf = FrameReplayBuffer(
+        200, obs_space, act_space, device="cpu", n_envs=2, flat=True, n_steps=4, gamma=0.9
+    )
+    _fill([buf], 2, 25, seed=5, max_len=12)
+    waiting = sum(len(w) for w in buf._window)
+    assert waiting > 0
+    loaded = pickle.loads(pickle.dumps(buf))
+    assert loaded.pos == buf.pos + waiting
+    assert not any(loaded._window)
+    assert loaded.timeouts[buf.pos : loaded.pos, 0].all()
+    assert sum(len(w) for w in buf._window) == waiting
+
+
+def test_n_step_needs_the_flat_layout() -> None:
+    from navkit.learned.replay import FrameReplayBuffer
+
+    obs_space, act_space = _frame_spaces()
+    with pytest.raises(ValueError, match="flat=True"):
+        FrameReplayBuffer(10, obs_space, act_space, device="cpu", n_envs=2, n_steps=3)
+    with pytest.raises(ValueError, match="n_steps: must be >= 1"):
+        FrameReplayBuffer(10, obs_space, act_space, device="cpu", flat=True, n_steps=0)

@@ -95,8 +95,8 @@ def test_peers_option() -> None:
     assert self_play_slots(build_config("sac", base, "t.yaml")) == 8
     with pytest.raises(ConfigError, match="several robots"):
         build_config("sac", {"run": {**base["run"], "peers": "straight"}}, "t.yaml")
-    with pytest.raises(ConfigError, match=r"run.peers: self_play .* sac.n_steps is 5"):
-        build_config("sac", {**base, "sac": {"n_steps": 5}}, "t.yaml")
+    nstep = build_config("sac", {**base, "sac": {"n_steps": 5}}, "t.yaml")  # per robot
+    assert self_play_slots(nstep) == 8 and nstep.sac is not None and nstep.sac.n_steps == 5
     with pytest.raises(ConfigError, match=r"run\.peers: 'mirror' is not one of"):
         build_config("pathrl", {"run": {"peers": "mirror"}}, "t.yaml")
 
@@ -127,8 +127,10 @@ def test_shipped_configs_say_how_their_peers_were_driven(name: str) -> None:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("algo", ["pathrl", "sac"])
-def test_self_play_training_stores_every_robots_transitions(algo: str, tmp_path: Path) -> None:
+@pytest.mark.parametrize(("algo", "n_steps"), [("pathrl", 1), ("sac", 1), ("sac", 3)])
+def test_self_play_training_stores_every_robots_transitions(
+    algo: str, n_steps: int, tmp_path: Path
+) -> None:
     import yaml
     from navkit.learned.trainer import train
 
@@ -146,6 +148,7 @@ def test_self_play_training_stores_every_robots_transitions(algo: str, tmp_path:
                     "peers": "self_play",  # quick's base, second-difference, says straight
                     "curriculum": [{"name": "m", "families": ["agents8"]}],
                 },
+                "sac": {"n_steps": n_steps},
             }
         )
     )
@@ -157,6 +160,10 @@ def test_self_play_training_stores_every_robots_transitions(algo: str, tmp_path:
         buf = pickle.load(f)
     assert buf.flat and buf.cols == 1
     assert buf.pos == steps >= 200  # one stored transition per counted env step
+    # (read back, a run's open n-step windows are stored as time-outs)
+    if n_steps > 1:
+        k = np.round(np.log(buf.discounts[: buf.pos, 0]) / np.log(buf.gamma))
+        assert set(k.tolist()) <= set(range(1, n_steps + 1)) and (k == n_steps).mean() > 0.5
     # transitions of several robots: decision actions differ, frames shared (~1 per transition)
     assert len({buf.actions[i, 0].tobytes() for i in range(buf.pos)}) == buf.pos
     assert buf.frames_written < 1.6 * buf.pos
