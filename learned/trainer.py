@@ -25,6 +25,9 @@ psd        ``navkit/Velocity-v0`` with the pedestrian map   PPO
     base:     NAME of a bundled config of the same algorithm whose sections this one
               overrides key by key
     chain:    runs that come before this one (below)
+    variant_of: NAME of a bundled config whose whole plan (its chain and its own run) this
+              one repeats with its sections applied over every run: "NAME with one change"
+              (an ablation, another speed); such a config has no chain, carry or base
     carry:    how this run starts from the last run of the chain: ``weights`` (its final
               policy's weights, entropy coefficient included; fresh optimiser, replay
               buffer and counters) or ``checkpoint`` (its checkpoint: replay buffer,
@@ -292,7 +295,7 @@ def build_config(algo: str, data: Mapping[str, Any], where: str) -> TrainConfig:
     if unknown:
         raise ConfigError(
             f"{where}: unknown key(s) {unknown} (sections of a {algo} config: "
-            f"{sorted([*known, 'base', 'chain', 'carry'])})"
+            f"{sorted([*known, 'base', 'chain', 'carry', 'variant_of'])})"
         )
     if data.get("algo", algo) != algo:
         raise ConfigError(f"{where}: algo is {data['algo']!r}, but {algo!r} is trained")
@@ -376,21 +379,62 @@ def _raw(spec: str | Path, algo: str, seen: tuple[Path, ...] = ()) -> tuple[dict
         base = data.pop("base")
         if not isinstance(base, str):
             raise ConfigError(f"{where}: base must be a config name, got {base!r}")
+        if "variant_of" in data:
+            raise ConfigError(f"{where}: base and variant_of: use one of them")
         parent, _ = _raw(base, algo, (*seen, p.resolve()))
+        if "variant_of" in parent:
+            raise ConfigError(
+                f"{where}: base {base!r} is a variant_of config (its runs are its parent's): "
+                f"write variant_of: {parent['variant_of']!r} with both configs' changes"
+            )
         data = _merge({k: v for k, v in parent.items() if k not in ("chain", "carry")}, data)
     return data, where
 
 
-def load_plan(spec: str | Path | None, algo: str) -> list[Link]:
-    """The runs ``navkit train ALGO --config SPEC`` makes, in order (see the module doc)."""
+def load_plan(
+    spec: str | Path | None,
+    algo: str,
+    changes: Mapping[str, Any] | None = None,
+    _seen: tuple[str, ...] = (),
+) -> list[Link]:
+    """The runs ``navkit train ALGO --config SPEC`` makes, in order (see the module doc).
+
+    ``changes``: sections applied over every run of the plan, after its own (a
+    ``variant_of`` config's sections)."""
     if algo not in ALGOS:
         raise ConfigError(f"algo: must be one of {list(ALGOS)}, got {algo!r}")
     data, where = _raw(spec if spec is not None else "default", algo)
+    if "variant_of" in data:
+        parent = data.pop("variant_of")
+        if not isinstance(parent, str):
+            raise ConfigError(f"{where}: variant_of must be a config name, got {parent!r}")
+        seen = (*_seen, str(config_path(spec if spec is not None else "default", algo).resolve()))
+        try:
+            parent_path = config_path(parent, algo)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: variant_of: {e}") from None
+        if str(parent_path.resolve()) in seen:
+            raise ConfigError(f"{where}: variant_of {parent!r} refers back to itself")
+        own_keys = sorted({"chain", "carry"} & set(data))
+        if own_keys:
+            raise ConfigError(
+                f"{where}: a variant_of config changes every run of {parent!r} and has no "
+                f"runs of its own; remove {own_keys}"
+            )
+        extra = sorted(set(data) - set(_sections(algo)))
+        if extra:
+            known = sorted([*_sections(algo), "variant_of"])
+            raise ConfigError(f"{where}: unknown key(s) {extra}; known: {known}")
+        try:
+            return load_plan(parent, algo, _merge(data, changes or {}), seen)
+        except ConfigError as e:
+            raise ConfigError(f"{where}: {e}") from None
     chain = data.pop("chain", [])
     carry = data.pop("carry", None)
     if not isinstance(chain, list):
         raise ConfigError(f"{where}: chain must be a list of runs")
-    own = build_config(algo, data, where)
+    more = dict(changes or {})
+    own = build_config(algo, _merge(data, more), where)
     links: list[Link] = []
     for i, item in enumerate(chain):
         at = f"{where}: chain[{i}]"
@@ -404,7 +448,7 @@ def load_plan(spec: str | Path | None, algo: str) -> list[Link]:
                 raise ConfigError(f"{at}: a {{config: NAME}} run starts a chain (it comes first)")
             ref = str(item["config"])
             ref_algo = ref.split("/")[0] if "/" in ref else algo
-            sub = load_plan(ref, ref_algo)
+            sub = load_plan(ref, ref_algo, more or None)
             short = ref.replace("/", "-")
             links += [
                 dataclasses.replace(lk, name=f"{short}/{lk.name}" if lk.name else short)
@@ -418,7 +462,7 @@ def load_plan(spec: str | Path | None, algo: str) -> list[Link]:
         if not isinstance(item.get("name"), str) or not item["name"]:
             raise ConfigError(f"{at}: needs a name (its folder under --out)")
         sections = {k: v for k, v in item.items() if k not in ("name", "carry")}
-        cfg = build_config(algo, _merge(data, sections), at)
+        cfg = build_config(algo, _merge(_merge(data, sections), more), at)
         links.append(Link(item["name"], _carry(item.get("carry"), at, first=not links), cfg))
     links.append(Link("", _carry(carry, where, first=not links), own))
     names = [lk.name for lk in links]

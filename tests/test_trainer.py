@@ -83,6 +83,38 @@ def test_base_overrides_key_by_key(tmp_path: Path) -> None:
     assert cfg.run == base.run
 
 
+def test_a_variant_is_its_parents_whole_plan_with_the_change_in_every_run(
+    tmp_path: Path,
+) -> None:
+    """``variant_of``: the parent's chain and own run, names and carries unchanged, with the
+    variant's sections over every run (also over a stage that sets other env keys), and
+    through a ``{config: NAME}`` run into the other algorithm's runs."""
+    p = tmp_path / "v.yaml"
+    p.write_text("variant_of: default\nenv: {frames: sensor}\n")
+    plan, parent = tr.load_plan(p, "pathrl"), tr.load_plan("default", "pathrl")
+    assert [(lk.name, lk.carry) for lk in plan] == [(lk.name, lk.carry) for lk in parent]
+    assert len(plan) == 3
+    for got, was in zip(plan, parent, strict=True):
+        assert was.config.env.frames != "sensor"
+        assert got.config.env == dataclasses.replace(was.config.env, frames="sensor")
+        assert (got.config.run, got.config.sac) == (was.config.run, was.config.sac)
+    q = tmp_path / "psd.yaml"
+    q.write_text("variant_of: default\nenv: {max_speed: 0.2}\n")
+    psd, psd_parent = tr.load_plan(q, "psd"), tr.load_plan("default", "psd")
+    assert [lk.config.algo for lk in psd] == ["ppo"] * 4 + ["psd"]
+    speeds = [{lk.config.env.max_speed for lk in plan} for plan in (psd, psd_parent)]
+    assert speeds[0] == {0.2} != speeds[1]
+    # a variant of a variant: both changes; one that names itself is refused
+    r = tmp_path / "vv.yaml"
+    r.write_text(f"variant_of: {p}\nenv: {{use_straight: false}}\n")
+    last = tr.load_plan(r, "pathrl")[-1].config.env
+    assert last.frames == "sensor" and last.use_straight is False
+    s = tmp_path / "self.yaml"
+    s.write_text(f"variant_of: {s}\n")
+    with pytest.raises(ConfigError, match="refers back to itself"):
+        tr.load_plan(s, "pathrl")
+
+
 BAD: list[tuple[str, str, str]] = [
     (
         "sac",
@@ -109,6 +141,21 @@ BAD: list[tuple[str, str, str]] = [
         "must keep the algorithm",
     ),
     ("sac", "chain: [{name: a}, {config: quick}]\n", r"\{config: NAME\} run starts a chain"),
+    (
+        "pathrl",
+        "variant_of: default\nchain: [{name: a}]\n",
+        r"has no runs of its own; remove \['chain'\]",
+    ),
+    (
+        "pathrl",
+        "variant_of: default\nenvv: {}\n",
+        r"unknown key\(s\) \['envv'\]; known: .*variant_of",
+    ),
+    ("pathrl", "variant_of: default\nbase: quick\n", "base and variant_of: use one of them"),
+    ("pathrl", "variant_of: [default]\n", "variant_of must be a config name"),
+    ("pathrl", "variant_of: no-such\n", "no bundled pathrl config of that name"),
+    # the change is checked in every run it reaches; the message names both files
+    ("pathrl", "variant_of: default\nenv: {framez: sensor}\n", r"default\.yaml.*env: unknown key"),
 ]
 
 
