@@ -101,6 +101,10 @@ def test_peers_option() -> None:
         build_config("pathrl", {"run": {"peers": "mirror"}}, "t.yaml")
 
 
+#: shipped models made by ``navkit train ALGO --config NAME`` from scratch
+OWN_CONFIG_MODELS = {"pathrl/default"}
+
+
 @pytest.mark.parametrize(
     "name",
     [
@@ -110,18 +114,19 @@ def test_peers_option() -> None:
     ],
 )
 def test_shipped_configs_say_how_their_peers_were_driven(name: str) -> None:
-    """``pathrl/default`` was trained in self-play from its config (the config's hash is the
-    shipped model's); the other shipped models with straight-line peers, and every run of
-    their configs says so."""
+    """The models trained from scratch by their own config (its hash is the shipped model's;
+    :data:`OWN_CONFIG_MODELS`) were trained in self-play; the other shipped models with
+    straight-line peers, and every run of their configs says so."""
     from navkit.learned import model_store
 
     algo, model = name.split("/")
     plan = load_plan(model, algo)
-    if name == "pathrl/default":
-        assert {lk.config.run.peers for lk in plan} == {"self_play"}
-        meta = model_store.read_metadata(model_store.model_folder(name), name)
-        own = plan[-1].config.to_mapping()
-        assert meta.config_hash == model_store.content_hash(dict(own))
+    meta = model_store.read_metadata(model_store.model_folder(name), name)
+    own = plan[-1].config.to_mapping()
+    trained_by_config = meta.config_hash == model_store.content_hash(dict(own))
+    assert trained_by_config == (name in OWN_CONFIG_MODELS)
+    if trained_by_config:
+        assert plan[-1].config.run.peers == "self_play"
     else:
         assert {lk.config.run.peers for lk in plan} == {"straight"}
 
