@@ -165,7 +165,7 @@ class TebConfig:
     """Solver wall-time cap [s] (IPOPT); 0 = the control period."""
     tol: float = 1e-6
     """Solver tolerance."""
-    warm_mu_init: float = 1e-3
+    warm_mu_init: float = 1e-4
     """Initial barrier parameter of warm solves (a small value keeps the warm start close
     to the central path)."""
     warm_bound_push: float = 1e-2
