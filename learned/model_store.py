@@ -278,6 +278,17 @@ def seed_model_name(name: str, seed: int) -> str:
     return name if seed == 0 else f"{name}{SEED_SUFFIX}{seed}"
 
 
+def seed_of_model(name: str) -> tuple[str, int]:
+    """The seed-0 model name and the training seed of model ``name``, the inverse of
+    :func:`seed_model_name`: ``pathrl/default-seed1`` -> (``pathrl/default``, 1); a name
+    without the suffix is its own seed 0. Its config is the seed-0 model's, run with
+    ``--seed``."""
+    m = _SEED_RE.search(name)
+    if m is None:
+        return name, 0
+    return name[: m.start()], int(m.group()[len(SEED_SUFFIX) :])
+
+
 def further_seeds(name: str, root: Path | None = None) -> list[str]:
     """The shipped models of training seeds 1, 2, ... of model ``name``, up to the first one
     that is not shipped (under ``root``, default the shipped models); none for a model that

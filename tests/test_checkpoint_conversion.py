@@ -42,11 +42,12 @@ def _planner(name: str) -> Any:
 def _made_by_its_config(name: str) -> bool:
     """Whether shipped model ``name`` was trained by its bundled config (same config hash)."""
     from navkit.learned import model_store
-    from navkit.learned.trainer import load_plan
+    from navkit.learned.train_seeds import own_config
 
-    algo, _, short = name.partition("/")
+    seed0, seed = model_store.seed_of_model(name)
+    algo, _, short = seed0.partition("/")
     meta = model_store.read_metadata(model_store.model_folder(name), name)
-    own = load_plan(short, algo)[-1].config.to_mapping()
+    own = own_config(algo, short, seed, None, None).to_mapping()
     return meta.config_hash == model_store.content_hash(dict(own))
 
 

@@ -17,6 +17,7 @@ from navkit.learned.model_store import (
     CheckpointError,
     read_metadata,
     save_model,
+    seed_of_model,
     shipped_models,
 )
 
@@ -95,9 +96,11 @@ def test_every_shipped_card_is_rendered_from_its_records_and_names_its_command(
     record = json.loads((folder / CARD_RECORD_FILE).read_text())
     card = (folder / CARD_FILE).read_text()
     assert card == model_card.render(name, meta, record)  # not edited by hand, not stale
-    algo, _, short = name.partition("/")
-    assert meta.algorithm == algo
-    command = rf"navkit train {algo} --config {re.escape(short)}( --seed {meta.seed})?"
+    seed0, seed = seed_of_model(name)
+    algo, _, short = seed0.partition("/")
+    assert meta.algorithm == algo and (seed == 0 or meta.seed == seed)
+    seed_arg = rf" --seed {meta.seed}" if seed else rf"( --seed {meta.seed})?"
+    command = rf"navkit train {algo} --config {re.escape(short)}{seed_arg}"
     assert re.search(rf"```bash\n{command}\n```", card)
     assert meta.seed is not None and meta.env_steps and meta.wall_time_s and meta.command
     assert f"{meta.env_steps:,} env steps" in card

@@ -10,7 +10,7 @@ from typing import Any
 import pytest
 from navkit.evaluation.seed_means import combine_seeds
 from navkit.evaluation.tables import DEFAULT_METRICS, build_table, format_markdown, table_records
-from navkit.learned.model_store import seed_model_name
+from navkit.learned.model_store import seed_model_name, seed_of_model
 
 from navkit.registry import format_spec, parse_spec, seed_specs
 
@@ -76,6 +76,9 @@ def test_seed_model_name() -> None:
     assert seed_model_name("pathrl/default", 2) == "pathrl/default-seed2"
     with pytest.raises(ValueError, match="seed"):
         seed_model_name("pathrl/default", -1)
+    for name, seed in [("pathrl/default", 0), ("sac/max-speed-0.2", 3), ("ppo/a-seed1", 12)]:
+        assert seed_of_model(seed_model_name(name, seed)) == (name, seed)
+    assert seed_of_model("pathrl/seedling") == ("pathrl/seedling", 0)
 
 
 def test_shipped_specs_round_trip() -> None:

@@ -22,10 +22,14 @@ BUNDLED = sorted(
 
 
 def test_one_config_per_shipped_model_plus_the_quick_configs() -> None:
+    """A model of training seed k >= 1 (``<name>-seed<k>``) is its seed-0 model's config run
+    with ``--seed k``: it has no config of its own, and its seed-0 model ships."""
     shipped = set(model_store.shipped_models())
+    seed0 = {model_store.seed_of_model(n)[0] for n in shipped}
     configs = {f"{a}/{n}" for a, n in BUNDLED}
     assert shipped, "no shipped models found"
-    assert configs == shipped | {f"{a}/quick" for a in tr.ALGOS}
+    assert seed0 <= shipped
+    assert configs == seed0 | {f"{a}/quick" for a in tr.ALGOS}
 
 
 @pytest.mark.parametrize(("algo", "name"), BUNDLED, ids=[f"{a}/{n}" for a, n in BUNDLED])
