@@ -42,6 +42,7 @@ from pathlib import Path
 from typing import Any
 
 from navkit.config import to_mapping
+from navkit.io import tree_digest
 
 #: Distributions whose versions can change numerical results.
 TRACKED_DISTRIBUTIONS = (
@@ -113,32 +114,6 @@ def _module_path(name: str) -> Path | None:
     return None
 
 
-def _strip_docstrings(tree: ast.AST) -> ast.AST:
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
-            body = node.body
-            if (
-                body
-                and isinstance(body[0], ast.Expr)
-                and isinstance(body[0].value, ast.Constant)
-                and isinstance(body[0].value.value, str)
-            ):
-                node.body = body[1:] or [ast.Pass()]
-    return tree
-
-
-def _tree_digest(tree: ast.AST) -> str:
-    """Digest of ``tree`` without its docstrings (removed in place)."""
-    return hashlib.sha256(ast.dump(_strip_docstrings(tree)).encode()).hexdigest()
-
-
-def source_digest(path: str | Path) -> str:
-    """SHA-256 of the syntax tree of the Python file ``path`` without docstrings (comments,
-    docstrings, blank lines and formatting do not change it)."""
-    p = Path(path)
-    return _tree_digest(ast.parse(p.read_bytes(), filename=str(p)))
-
-
 @functools.cache
 def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
     """(hash of the docstring-free syntax tree, navkit modules it refers to) of ``name``."""
@@ -146,7 +121,7 @@ def _module_digest(name: str) -> tuple[str, tuple[str, ...]]:
     if path is None:
         return "<missing>", ()
     tree = ast.parse(path.read_bytes(), filename=str(path))
-    digest = _tree_digest(tree)
+    digest = tree_digest(tree)
     package = name if path.name == "__init__.py" else name.rpartition(".")[0]
     refs: set[str] = set()
     for node in ast.walk(tree):

@@ -80,7 +80,7 @@ fourth with the 0.75 m look-ahead chosen for it on validation seeds)."""
 SHIELD: dict[str, str] = {
     "PathRL (policy alone)": "pathrl",
     "PathRL + path shield": "pathrl:shield=true",
-    "TEB": "teb",
+    "TEB": "teb:jit=true",
 }
 
 

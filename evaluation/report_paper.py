@@ -6,13 +6,15 @@ cell, whether the paper's value lies inside our 95 % interval.
 
 from __future__ import annotations
 
-#: Method label -> planner spec. Learned planners load their shipped checkpoints.
+#: Method label -> planner spec. Learned planners load their shipped checkpoints; TEB runs
+#: with its functions compiled (``jit``: the same solves, about 30 % less CPU, compiled once
+#: per machine into navkit's cache).
 METHODS: dict[str, str] = {
     "PPO": "ppo",
     "SAC": "sac",
     "PSD": "psd",
     "PathRL": "pathrl",
-    "TEB": "teb",
+    "TEB": "teb:jit=true",
     "OMPL": "ompl",
 }
 LEARNED = ("PPO", "SAC", "PSD", "PathRL")

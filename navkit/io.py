@@ -14,6 +14,8 @@ Two jobs that every command repeats, kept in one place so that each refusal read
 
 from __future__ import annotations
 
+import ast
+import hashlib
 import os
 from collections.abc import Iterable, Mapping
 from pathlib import Path
@@ -202,3 +204,49 @@ __all__ = [
     "parse_yaml",
     "read_text",
 ]
+
+
+def cache_dir(*parts: str) -> Path:
+    """navkit's disk cache, ``$NAVKIT_CACHE_DIR`` (default ``$XDG_CACHE_HOME/navkit``, else
+    ``~/.cache/navkit``), joined with ``parts`` and created. Only derived files live there
+    (compiled solver functions): deleting it costs a rebuild, never a result."""
+    root = os.environ.get("NAVKIT_CACHE_DIR")
+    if not root:
+        xdg = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+        root = str(Path(xdg) / "navkit")
+    p = Path(root, *parts)
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise OutputPathError(
+            f"cache folder {str(p)!r} cannot be created ({e.strerror}); set NAVKIT_CACHE_DIR "
+            "to a writable folder"
+        ) from None
+    return p
+
+
+def _strip_docstrings(tree: ast.AST) -> ast.AST:
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Module | ast.ClassDef | ast.FunctionDef | ast.AsyncFunctionDef):
+            body = node.body
+            if (
+                body
+                and isinstance(body[0], ast.Expr)
+                and isinstance(body[0].value, ast.Constant)
+                and isinstance(body[0].value.value, str)
+            ):
+                node.body = body[1:] or [ast.Pass()]
+    return tree
+
+
+def tree_digest(tree: ast.AST) -> str:
+    """SHA-256 of the syntax tree ``tree`` without its docstrings (removed in place)."""
+    return hashlib.sha256(ast.dump(_strip_docstrings(tree)).encode()).hexdigest()
+
+
+def source_digest(path: str | os.PathLike[str]) -> str:
+    """SHA-256 of the syntax tree of the Python file ``path`` without docstrings (comments,
+    docstrings, blank lines and formatting do not change it): what a result or a compiled
+    artefact depends on in a source file."""
+    p = Path(path)
+    return tree_digest(ast.parse(p.read_bytes(), filename=str(p)))

@@ -49,8 +49,11 @@ previous multipliers. Time cap: IPOPT stops at ``max_wall_time = time_cap`` (def
 control period); fatrop has no time option (and ignores iteration callbacks), so it is
 capped by ``max_iter`` (60, at 0.5-1 ms per iteration here), which keeps results
 independent of the machine's speed (deterministic); a solve that ends after the cap is
-flagged in ``info["over_time"]``. An initialisation solves up to four cold candidates (see
-below), so it can take a few control periods.
+flagged in ``info["over_time"]``. With ``jit=true`` the problem's functions (constraints,
+their Jacobian, the Lagrangian's Hessian: about half of a warm solve) run as machine code
+compiled once per problem and machine (:mod:`navkit.planners.casadi_jit`), with the same
+results. An initialisation solves up to four cold candidates (see below), so it can take a
+few control periods.
 
 Failures. A solve that does not converge, or whose band violates a constraint, is never
 passed on: the status is ``TIMEOUT`` (iteration or time limit) or ``SOLVER_FAILED``, the
@@ -170,6 +173,12 @@ class TebConfig:
     to the central path)."""
     warm_bound_push: float = 1e-2
     """Initial-point push off the bounds of warm solves (fatrop's ``bound_push``)."""
+    jit: bool = False
+    """Compile the problem's functions to machine code (CasADi's jit through the system C
+    compiler, :mod:`navkit.planners.casadi_jit`) and keep them in navkit's disk cache
+    (:func:`navkit.io.cache_dir`): the first planner of a problem on a machine compiles for
+    about a minute, later ones load the result in about a second. The solves are the same
+    to the last bit; ``plan()`` takes about 30 % less CPU time (docs/benchmarks.md, TEB)."""
     homotopy: bool = True
     """On (re)initialisation, also try detours left and right of the blocking obstacle."""
     route: Literal["ompl", "straight"] = "ompl"
@@ -262,7 +271,15 @@ class TebOcp:
     def __deepcopy__(self, memo: dict[int, Any]) -> TebOcp:
         return self
 
-    def __init__(self, robot: RobotConfig, cfg: TebConfig, offsets: FloatArray) -> None:
+    def __init__(
+        self,
+        robot: RobotConfig,
+        cfg: TebConfig,
+        offsets: FloatArray,
+        solver_options: dict[str, Any] | None = None,
+    ) -> None:
+        """Build the problem; ``solver_options`` are added to both solvers' options (the
+        compile of :func:`_compiled_functions`)."""
         import casadi as ca
 
         self.robot = robot
@@ -352,6 +369,7 @@ class TebOcp:
         Um = ca.horzcat(*U)
         self.n_g = opti.ng
         self._fns: dict[bool, Any] = {}
+        extra = solver_options or {}
         for cold in (True, False):
             max_iter = cfg.max_iter_cold if cold else cfg.max_iter
             if cfg.solver == "fatrop":
@@ -365,6 +383,7 @@ class TebOcp:
                         "structure_detection": "auto",
                         "print_time": False,
                         "fatrop": fopts,
+                        **extra,
                     },
                 )
             else:
@@ -382,12 +401,23 @@ class TebOcp:
                         warm_start_bound_push=cfg.warm_bound_push,
                         warm_start_mult_bound_push=cfg.warm_bound_push,
                     )
-                opti.solver("ipopt", {"expand": True, "print_time": False, "ipopt": iopts})
+                opti.solver("ipopt", {"expand": True, "print_time": False, "ipopt": iopts, **extra})
             self._fns[cold] = opti.to_function(
                 "teb",
                 [p_state, p_goal, p_w, p_slots, p_walls, Xm, Um, opti.lam_g],
                 [Xm, Um, opti.lam_g, opti.f],
             )
+        if cfg.jit and solver_options is None:
+            from navkit.planners.casadi_jit import compiled_functions
+
+            fns = compiled_functions(
+                "teb",
+                ("cold", "warm"),
+                _problem(robot, cfg, self.offsets),
+                "navkit.planners.teb:_compiled_functions",
+                (robot, cfg),
+            )
+            self._fns = {True: fns["cold"], False: fns["warm"]}
 
     def solve(
         self,
@@ -431,6 +461,29 @@ def _built_ocp(robot: RobotConfig, cfg: TebConfig) -> TebOcp:
     episode is identical after the function has served another episode."""
     offsets, _ = footprint_discs(robot, cfg.n_discs)
     return TebOcp(robot, cfg, offsets)
+
+
+def _problem(robot: RobotConfig, cfg: TebConfig, offsets: FloatArray) -> str:
+    """What the compiled functions' cache key covers: this module's code (its syntax tree
+    without docstrings) and the build's inputs (every option but ``jit``, including the ones
+    the problem does not use, in the safe direction)."""
+    import dataclasses
+
+    from navkit.io import source_digest
+
+    src = source_digest(__file__)
+    cfg0 = dataclasses.replace(cfg, jit=False)
+    return f"{src}\n{robot!r}\n{cfg0!r}\n{np.asarray(offsets, float).tolist()!r}"
+
+
+def _compiled_functions(robot: RobotConfig, cfg: TebConfig) -> dict[str, Any]:
+    """The problem of ``(robot, cfg)`` with its functions compiled (run by
+    :mod:`navkit.planners.casadi_jit` in a child process)."""
+    from navkit.planners.casadi_jit import jit_solver_options
+
+    offsets, _ = footprint_discs(robot, cfg.n_discs)
+    ocp = TebOcp(robot, cfg, offsets, solver_options=jit_solver_options())
+    return {"cold": ocp._fns[True], "warm": ocp._fns[False]}
 
 
 def _simulate(state: FloatArray, U: FloatArray, robot: RobotConfig) -> FloatArray:

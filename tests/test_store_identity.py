@@ -17,11 +17,7 @@ import pytest
 from navkit.evaluation.compare_cli import add_compare_parser, run_compare
 from navkit.evaluation.harness import PlannerRun, plan_work, run_harness
 from navkit.evaluation.manifest import build_manifest, scene_hash
-from navkit.evaluation.provenance import (
-    code_modules,
-    collect_provenance,
-    source_digest,
-)
+from navkit.evaluation.provenance import code_modules, collect_provenance
 from navkit.evaluation.store import (
     ERROR_OUTCOME,
     SCHEMA_VERSION,
@@ -32,6 +28,8 @@ from navkit.evaluation.store import (
     StoreError,
 )
 from navkit.evaluation.testing import FakeRunner
+
+from navkit.io import source_digest
 
 PROV = collect_provenance(object(), object())
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -326,3 +327,62 @@ def test_warm_solver_options_are_validated() -> None:
             with pytest.raises(ConfigError, match=f"{name}: must be positive") as err:
                 TebPlanner(**{name: bad})
             assert "\n" not in str(err.value)
+
+
+# -- jit: the problem's functions compiled to machine code ----------------------------------
+
+
+def _jit_env(tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("NAVKIT_CACHE_DIR", str(tmp_path / "cache"))
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+
+
+@pytest.mark.slow
+def test_jit_gives_the_same_episode_and_compiles_once(tmp_path, monkeypatch, capsys) -> None:
+    """Compiled functions drive the same episode to the last bit; the compile happens once
+    (a second build loads the cache) and leaves nothing in the working directory."""
+    from navkit.planners.teb import _built_ocp
+
+    _jit_env(tmp_path, monkeypatch)
+    sc = make_scenario("static16", 2)
+    a = run_episode(sc, TebPlanner(), seed=2, max_steps=60, record_scene=False)[0]
+    b = run_episode(sc, TebPlanner(jit=True), seed=2, max_steps=60, record_scene=False)[0]
+    assert "compiling teb's functions" in capsys.readouterr().err
+    assert np.array_equal(a.states, b.states) and a.outcome == b.outcome
+    _built_ocp.cache_clear()
+    c = run_episode(sc, TebPlanner(jit=True), seed=2, max_steps=60, record_scene=False)[0]
+    assert "compiling" not in capsys.readouterr().err
+    assert np.array_equal(a.states, c.states)
+    assert list((tmp_path / "work").iterdir()) == []
+    cache = tmp_path / "cache" / "casadi"
+    assert len(list(cache.glob("teb-*-cold.casadi"))) == 1
+    assert [f.suffix for f in next(cache.glob("*.build")).iterdir()] == [".so", ".so"]
+
+
+def test_jit_without_a_compiler_is_one_config_error(tmp_path, monkeypatch) -> None:
+    _jit_env(tmp_path, monkeypatch)
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    planner = TebPlanner(jit=True, n_intervals=5)
+    with pytest.raises(ConfigError, match=r"teb: compiling its functions failed .*C compiler"):
+        planner.reset(PlannerContext(OBSTACLE_SCENE, OBSTACLE_SCENE.robot, 0, 0))
+    assert list((tmp_path / "work").iterdir()) == []
+
+
+def test_the_cache_key_is_the_problem() -> None:
+    """The key follows the build's inputs (an option, the robot, the footprint discs) and
+    not ``jit`` itself; the same problem has one key whatever was built before it."""
+    from navkit.planners.casadi_jit import function_key
+    from navkit.planners.teb import TebConfig, _problem
+
+    robot = OBSTACLE_SCENE.robot
+    offsets = np.array([-0.1, 0.0, 0.1])
+
+    def key(cfg=None, rb=robot, off=offsets):
+        return function_key(_problem(rb, cfg or TebConfig(), off))
+
+    base = key()
+    assert key() == base and key(TebConfig(jit=True)) == base
+    assert key(TebConfig(w_time=2.0)) != base and key(TebConfig(warm_mu_init=1e-3)) != base
+    assert key(off=offsets * 1.01) != base
+    assert key(rb=dataclasses.replace(robot, max_speed=0.5)) != base
