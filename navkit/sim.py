@@ -551,13 +551,13 @@ def run_episode(
     overrides the scene's ``route`` setting.
 
     Every control step runs in three phases: (1) for each active robot, whether it plans
-    now and its observation (:func:`_plan_request`: no path, path finished, replan period,
+    now and its observation (:meth:`RobotHost.plan_request`: no path, path finished, replan period,
     ``wants_replan``); (2) the robots that plan now and whose planners share a
     :meth:`~navkit.planning.Planner.batch_key` get one
     :meth:`~navkit.planning.Planner.plan_batch` call per key (with ``batch_planning``, the
     default, in scenes of several robots); (3) in robot order, the other planners' ``plan``
-    calls, then each robot's result and follower (:func:`_apply_plan`; a robot whose path is
-    used up mid-step plans again at once, alone). Batching changes no number: batched
+    calls, then each robot's result and follower (:meth:`RobotHost.apply_plan`; a robot
+    whose path is used up mid-step plans again at once, alone). Batching changes no number: batched
     planners return what their own calls would (the learned planners' forwards are
     bit-identical per robot); only ``Episode.plan_latencies`` differ, a batched call giving
     each of its robots the call's wall time divided by their number. A batched call that
@@ -572,11 +572,14 @@ def run_episode(
     sim = Simulation(scenario, sensor, seed, route)
     n = len(sim.robots)
     dt = scenario.robot.dt
-    planners = [planner] + [copy.deepcopy(planner) for _ in range(n - 1)]
-    followers: list[Follower | None] = [
-        None if follower is None else (follower if i == 0 else copy.deepcopy(follower))
+    hosts = [
+        RobotHost(
+            planner if i == 0 else copy.deepcopy(planner),
+            None if follower is None else (follower if i == 0 else copy.deepcopy(follower)),
+        )
         for i in range(n)
     ]
+    planners = [h.planner for h in hosts]
     pid = planner_id or type(planner).__name__
     fid = (
         None
@@ -586,14 +589,9 @@ def run_episode(
     states: list[list[list[float]]] = [[] for _ in range(n)]
     commands: list[list[tuple[float, float]]] = [[] for _ in range(n)]
     clearances: list[list[float]] = [[] for _ in range(n)]
-    plans: list[list[tuple[float, FloatArray]]] = [[] for _ in range(n)]
-    latencies: list[list[float]] = [[] for _ in range(n)]
-    statuses: list[dict[str, int]] = [{} for _ in range(n)]
     outcome: list[Outcome | None] = [None] * n
     errors: list[str | None] = [None] * n
     n_coll = [0] * n
-    tracked: list[TrackedPath | None] = [None] * n
-    last_plan_time = [-math.inf] * n
     scene = SceneLog()
     _pos, _, rad, kinds = sim.world.agent_discs()
     scene.agent_radii = rad.copy()
@@ -612,25 +610,30 @@ def run_episode(
                 )
             )
 
+    def end(i: int, why: Outcome, error: str | None = None) -> None:
+        """Robot ``i`` stops here with outcome ``why`` (``error``: default the traceback
+        of the exception being handled)."""
+        outcome[i] = why
+        errors[i] = traceback.format_exc(limit=5) if error is None else error
+        sim.active[i] = False
+
     batch_keys: list[Hashable | None] = [None] * n
     for i in range(n):
         s = sim.robots[i].state
         states[i].append([s.x, s.y, s.theta, s.v, s.delta])
         try:
             planners[i].reset(PlannerContext(scenario, scenario.robot, i, seed))
-            f = followers[i]
+            f = hosts[i].follower
             if f is not None:
                 f.reset(scenario.robot)
             if batch_planning and n > 1:
                 batch_keys[i] = planners[i].batch_key()
         except Exception:
-            outcome[i] = Outcome.PLANNER_ERROR
-            errors[i] = traceback.format_exc(limit=5)
-            sim.active[i] = False
+            end(i, Outcome.PLANNER_ERROR)
         if sim.route_failed[i] and outcome[i] is None:
             # A result, not an error: the same scene gives the same outcome every time.
             outcome[i] = Outcome.NO_ROUTE
-            statuses[i][NO_ROUTE_STATUS] = 1
+            hosts[i].statuses[NO_ROUTE_STATUS] = 1
             sim.active[i] = False
     first_routes = [
         None if t is None or t.route is None else t.route.poses.copy() for t in sim.trackers
@@ -649,11 +652,9 @@ def run_episode(
             if not sim.active[i]:
                 continue
             try:
-                obs = _plan_request(sim, i, planners[i], followers[i], tracked, last_plan_time)
+                obs = hosts[i].plan_request(sim, i)
             except Exception:
-                outcome[i] = Outcome.PLANNER_ERROR
-                errors[i] = traceback.format_exc(limit=5)
-                sim.active[i] = False
+                end(i, Outcome.PLANNER_ERROR)
                 continue
             if obs is not None:
                 wanted[i] = obs
@@ -666,37 +667,20 @@ def run_episode(
             p = planners[i]
             st = sim.robots[i].state
             if i in batch_errors:
-                outcome[i] = Outcome.PLANNER_ERROR
-                errors[i] = batch_errors[i]
-                sim.active[i] = False
+                end(i, Outcome.PLANNER_ERROR, batch_errors[i])
                 continue
             try:
                 plan = batched.get(i)
                 if plan is None and i in wanted:
                     plan = p.plan(wanted[i])
-                cmd = _apply_plan(
-                    sim,
-                    i,
-                    p,
-                    followers[i],
-                    tracked,
-                    last_plan_time,
-                    plans[i],
-                    latencies[i],
-                    statuses[i],
-                    plan,
-                )
+                cmd = hosts[i].apply_plan(sim, i, plan)
             except Exception:
-                outcome[i] = Outcome.PLANNER_ERROR
-                errors[i] = traceback.format_exc(limit=5)
-                sim.active[i] = False
+                end(i, Outcome.PLANNER_ERROR)
                 continue
             if cmd is None:
                 cmd = _brake(st)
             if not (math.isfinite(cmd[0]) and math.isfinite(cmd[1])):
-                outcome[i] = Outcome.INVALID_COMMAND
-                errors[i] = f"non-finite command {cmd}"
-                sim.active[i] = False
+                end(i, Outcome.INVALID_COMMAND, f"non-finite command {cmd}")
                 continue
             cmds[i] = cmd
         res = advance(sim, cmds, stop_on_collision)
@@ -717,7 +701,7 @@ def run_episode(
         tr = sim.trackers[i]
         if tr is not None:
             for k, v in tr.statuses.items():
-                statuses[i][k] = statuses[i].get(k, 0) + v
+                hosts[i].statuses[k] = hosts[i].statuses.get(k, 0) + v
         episodes.append(
             Episode(
                 scenario=scenario.name,
@@ -731,9 +715,9 @@ def run_episode(
                 states=np.array(states[i], dtype=float).reshape(-1, 5),
                 commands=np.array(commands[i], dtype=float).reshape(-1, 2),
                 clearance=np.array(clearances[i], dtype=float),
-                plans=plans[i],
-                plan_latencies=latencies[i],
-                plan_statuses=statuses[i],
+                plans=hosts[i].plans,
+                plan_latencies=hosts[i].latencies,
+                plan_statuses=hosts[i].statuses,
                 n_collisions=n_coll[i],
                 error=errors[i],
                 goal=sim.goals[i].copy(),
@@ -744,117 +728,110 @@ def run_episode(
     return episodes
 
 
-def _decide(
-    sim: Simulation,
-    i: int,
-    planner: Planner,
-    follower: Follower | None,
-    tracked: list[TrackedPath | None],
-    last_plan_time: list[float],
-    plans: list[tuple[float, FloatArray]],
-    latencies: list[float],
-    statuses: dict[str, int],
-) -> tuple[float, float] | None:
-    """One robot's command for this step (plans if due, then follows):
-    :func:`_plan_request`, ``planner.plan``, :func:`_apply_plan`."""
-    obs = _plan_request(sim, i, planner, follower, tracked, last_plan_time)
-    res = None if obs is None else planner.plan(obs)
-    return _apply_plan(
-        sim, i, planner, follower, tracked, last_plan_time, plans, latencies, statuses, res
-    )
+@dataclass
+class RobotHost:
+    """What the host keeps for one robot between control steps, and its per-step logic
+    (Nav2's split: the planner plans, the host decides when, tracks the path and drives the
+    follower). :func:`run_episode` keeps one per robot; the ROS 2 node keeps one for its
+    robot."""
 
+    planner: Planner
+    follower: Follower | None
+    tracked: TrackedPath | None = None
+    """The path being followed (path planners), None before the first or after a used-up one."""
+    last_plan_time: float = -math.inf
+    """[s] Simulation time of the last plan."""
+    plans: list[tuple[float, FloatArray]] = field(default_factory=list)
+    """(time [s], poses) of every path, and of every ``PLAN_LOG_EVERY``-th trajectory."""
+    latencies: list[float] = field(default_factory=list)
+    """[s] Wall time of every plan call."""
+    statuses: dict[str, int] = field(default_factory=dict)
+    """Count of every plan status and follower status."""
 
-def _plan_request(
-    sim: Simulation,
-    i: int,
-    planner: Planner,
-    follower: Follower | None,
-    tracked: list[TrackedPath | None],
-    last_plan_time: list[float],
-) -> Observation | None:
-    """Robot ``i``'s observation to plan from when it plans this step, else None (the
-    robot's progress on its path is updated first). Command planners plan every step; path
-    planners when there is no path, the path is finished, the replan period is up or
-    ``wants_replan`` says so."""
-    st = sim.robots[i].state
-    tp = tracked[i]
-    if tp is not None:
-        tp.update(st.x, st.y)
-    if planner.kind == "command":
-        return sim.observe(i, planner.needs_costmap, planner.oracle)
-    assert follower is not None
-    due = tp is None or tp.remaining <= follower_end_tolerance(follower)
-    if planner.replan_period is not None:
-        due = due or sim.time - last_plan_time[i] >= planner.replan_period - 1e-9
-    obs: Observation | None = None
-    if not due:
-        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
-        due = planner.wants_replan(obs)
-    if not due:
-        return None
-    if obs is None:
-        obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
-    return obs
+    def decide(self, sim: Simulation, i: int) -> tuple[float, float] | None:
+        """Robot ``i``'s command for this step (plans if due, then follows):
+        :meth:`plan_request`, ``planner.plan``, :meth:`apply_plan`."""
+        obs = self.plan_request(sim, i)
+        res = None if obs is None else self.planner.plan(obs)
+        return self.apply_plan(sim, i, res)
 
-
-def _apply_plan(
-    sim: Simulation,
-    i: int,
-    planner: Planner,
-    follower: Follower | None,
-    tracked: list[TrackedPath | None],
-    last_plan_time: list[float],
-    plans: list[tuple[float, FloatArray]],
-    latencies: list[float],
-    statuses: dict[str, int],
-    res: PlanResult | None,
-) -> tuple[float, float] | None:
-    """Record robot ``i``'s plan result ``res`` (None: it did not plan this step), hand a
-    new path to the follower, and return the command (None: brake)."""
-    st = sim.robots[i].state
-    if planner.kind == "command":
-        assert res is not None
-        latencies.append(res.latency)
-        statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
-        traj = res.info.get("trajectory")
-        if traj is not None and len(latencies) % PLAN_LOG_EVERY == 1:
-            # Command planners that optimise a trajectory (TEB) expose it for plots.
-            plans.append((sim.time, np.asarray(traj, dtype=float)[:, :3].copy()))
-        if isinstance(res.plan, CommandPlan):
-            return res.plan.v, res.plan.delta
-        return None
-    assert follower is not None
-    tp = tracked[i]
-    if res is not None:
-        latencies.append(res.latency)
-        statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
-        last_plan_time[i] = sim.time
-        if isinstance(res.plan, PathPlan):
-            tp = TrackedPath(res.plan)
+    def plan_request(self, sim: Simulation, i: int) -> Observation | None:
+        """Robot ``i``'s observation to plan from when it plans this step, else None (the
+        robot's progress on its path is updated first). Command planners plan every step;
+        path planners when there is no path, the path is finished, the replan period is up
+        or ``wants_replan`` says so."""
+        planner = self.planner
+        st = sim.robots[i].state
+        tp = self.tracked
+        if tp is not None:
             tp.update(st.x, st.y)
-            tracked[i] = tp
-            follower.new_path(tp)
-            plans.append((sim.time, tp.poses.copy()))
-        elif res.status is not PlanStatus.OK and tp is None:
+        if planner.kind == "command":
+            return sim.observe(i, planner.needs_costmap, planner.oracle)
+        assert self.follower is not None
+        due = tp is None or tp.remaining <= follower_end_tolerance(self.follower)
+        if planner.replan_period is not None:
+            due = due or sim.time - self.last_plan_time >= planner.replan_period - 1e-9
+        obs: Observation | None = None
+        if not due:
+            obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+            due = planner.wants_replan(obs)
+        if not due:
             return None
-    if tp is None:
-        return None
-    goal = sim.goals[i]
-    end = tp.xy[-1]
-    at_goal = math.hypot(end[0] - goal[0], end[1] - goal[1]) <= sim.scenario.goal_tolerance
-    fc = follower.command(st, tp, at_goal)
-    if fc.status is not None:
-        key = f"follower_{fc.status}"
-        statuses[key] = statuses.get(key, 0) + 1
-    if fc.done and not at_goal:
-        # The path is used up: plan again right away rather than idle for a step.
-        tracked[i] = None
-        return (
-            _decide(sim, i, planner, follower, tracked, last_plan_time, plans, latencies, statuses)
-            if planner.kind == "path" and not _replanned_now(sim, last_plan_time[i])
-            else (fc.v, fc.delta)
-        )
-    return fc.v, fc.delta
+        if obs is None:
+            obs = sim.observe(i, planner.needs_costmap, planner.oracle, tp)
+        return obs
+
+    def apply_plan(
+        self, sim: Simulation, i: int, res: PlanResult | None
+    ) -> tuple[float, float] | None:
+        """Record robot ``i``'s plan result ``res`` (None: it did not plan this step), hand a
+        new path to the follower, and return the command (None: brake)."""
+        st = sim.robots[i].state
+        statuses = self.statuses
+        if self.planner.kind == "command":
+            assert res is not None
+            self.latencies.append(res.latency)
+            statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
+            traj = res.info.get("trajectory")
+            if traj is not None and len(self.latencies) % PLAN_LOG_EVERY == 1:
+                # Command planners that optimise a trajectory (TEB) expose it for plots.
+                self.plans.append((sim.time, np.asarray(traj, dtype=float)[:, :3].copy()))
+            if isinstance(res.plan, CommandPlan):
+                return res.plan.v, res.plan.delta
+            return None
+        follower = self.follower
+        assert follower is not None
+        tp = self.tracked
+        if res is not None:
+            self.latencies.append(res.latency)
+            statuses[res.status.value] = statuses.get(res.status.value, 0) + 1
+            self.last_plan_time = sim.time
+            if isinstance(res.plan, PathPlan):
+                tp = TrackedPath(res.plan)
+                tp.update(st.x, st.y)
+                self.tracked = tp
+                follower.new_path(tp)
+                self.plans.append((sim.time, tp.poses.copy()))
+            elif res.status is not PlanStatus.OK and tp is None:
+                return None
+        if tp is None:
+            return None
+        goal = sim.goals[i]
+        end = tp.xy[-1]
+        at_goal = math.hypot(end[0] - goal[0], end[1] - goal[1]) <= sim.scenario.goal_tolerance
+        fc = follower.command(st, tp, at_goal)
+        if fc.status is not None:
+            key = f"follower_{fc.status}"
+            statuses[key] = statuses.get(key, 0) + 1
+        if fc.done and not at_goal:
+            # The path is used up: plan again right away rather than idle for a step.
+            self.tracked = None
+            return (
+                self.decide(sim, i)
+                if self.planner.kind == "path" and not _replanned_now(sim, self.last_plan_time)
+                else (fc.v, fc.delta)
+            )
+        return fc.v, fc.delta
 
 
 def _plan_groups(

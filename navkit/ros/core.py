@@ -3,7 +3,7 @@
 :class:`NavCore` holds the latest laser scan and odometry, the goal (and optionally a route),
 a planner and, for path planners, a follower. :meth:`NavCore.step` builds navkit's planner
 :class:`~navkit.planning.Observation` from them and runs one control step through the
-simulator's own host logic (:func:`navkit.sim._decide`: when to plan, the tracked path, the
+simulator's own host logic (:class:`navkit.sim.RobotHost`: when to plan, the tracked path, the
 follower, re-planning when a path is used up), so a planner behaves on a robot as it does in
 ``navkit run``.
 
@@ -51,7 +51,15 @@ from navkit.sensing import CostmapRenderer, SensorConfig, relative_goal
 
 if TYPE_CHECKING:
     from navkit.planning import Follower, Planner
-    from navkit.sim import Simulation
+    from navkit.sim import RobotHost, Simulation
+
+
+def _robot_host(planner: Planner, follower: Follower | None) -> RobotHost:
+    """A fresh :class:`navkit.sim.RobotHost` (the simulator is imported on first use)."""
+    from navkit.sim import RobotHost
+
+    return RobotHost(planner, follower)
+
 
 ANGLE_SNAP = 1e-5
 """[rad] A scan whose beams all lie this close to navkit's own uses navkit's exact angles."""
@@ -258,7 +266,7 @@ class _ScenarioView:
 
 
 class _Host:
-    """What :func:`navkit.sim._decide` reads of a Simulation, from the node's data."""
+    """What :meth:`navkit.sim.RobotHost.decide` reads of a Simulation, from the node's data."""
 
     def __init__(self, core: NavCore) -> None:
         self.core = core
@@ -308,11 +316,8 @@ class NavCore:
         self._pending_reset = False
         self._t0 = 0.0
         self._bounds = (0.0, 0.0, 10.0, 10.0)
-        self._tracked: list[TrackedPath | None] = [None]
-        self._last_plan_time = [-math.inf]
-        self._plans: list[tuple[float, FloatArray]] = []
-        self._latencies: list[float] = []
-        self.statuses: dict[str, int] = {}
+        self._robot = _robot_host(self.planner, self.follower)
+        """The host's per-robot state and logic, as in :func:`navkit.sim.run_episode`."""
         self._host = _Host(self)
 
     # -- inputs ----------------------------------------------------------------------------
@@ -510,11 +515,7 @@ class NavCore:
         if self.follower is not None:
             self.follower.reset(self.robot)
         self._t0 = now
-        self._tracked = [None]
-        self._last_plan_time = [-math.inf]
-        self._plans = []
-        self._latencies = []
-        self.statuses = {}
+        self._robot = _robot_host(self.planner, self.follower)
         self._pending_reset = False
 
     def _tracker(self) -> Any:
@@ -536,6 +537,11 @@ class NavCore:
         cfg = RouteConfig(lookahead=self.config.route_lookahead)
         return SubgoalTracker(_no_map_grid(), self.goal, cfg, Route(poses), replannable=False)
 
+    @property
+    def statuses(self) -> dict[str, int]:
+        """Count of every plan and follower status since the current goal began."""
+        return self._robot.statuses
+
     def ready(self) -> bool:
         """A goal is active and a scan and odometry have arrived."""
         return self.active and self.scan is not None and self.odom_stamp is not None
@@ -543,7 +549,7 @@ class NavCore:
     def step(self, now: float) -> StepOutput | None:
         """One control step at time ``now`` [s]; None when there is nothing to command (no goal,
         or no scan or odometry yet)."""
-        from navkit.sim import PLAN_LOG_EVERY, _decide
+        from navkit.sim import PLAN_LOG_EVERY
 
         if not self.ready():
             return None
@@ -567,30 +573,21 @@ class NavCore:
         host = self._host
         host.goals[0] = self.goal  # the follower stops at the goal, not at sub-goals
         host.time = now - self._t0
-        n_plans = len(self._plans)
-        n_lat = len(self._latencies)
+        robot = self._robot
+        n_plans = len(robot.plans)
+        n_lat = len(robot.latencies)
         try:
-            cmd = _decide(
-                cast("Simulation", host),
-                0,
-                self.planner,
-                self.follower,
-                self._tracked,
-                self._last_plan_time,
-                self._plans,
-                self._latencies,
-                self.statuses,
-            )
+            cmd = robot.decide(cast("Simulation", host), 0)
         except Exception as exc:
             why = f"{type(exc).__name__}: {exc}"
             return StepOutput(0.0, st.delta, "error", info={"error": why})
-        plan_time = float(sum(self._latencies[n_lat:]))
-        path = self._plans[-1][1] if len(self._plans) > n_plans else None
-        # bounded memory; whole blocks of PLAN_LOG_EVERY keep _decide's trajectory cadence
-        if len(self._plans) > 64:
-            del self._plans[:-1]
-        if len(self._latencies) > 64 * PLAN_LOG_EVERY:
-            del self._latencies[: 63 * PLAN_LOG_EVERY]
+        plan_time = float(sum(robot.latencies[n_lat:]))
+        path = robot.plans[-1][1] if len(robot.plans) > n_plans else None
+        # bounded memory; whole blocks of PLAN_LOG_EVERY keep the host's trajectory cadence
+        if len(robot.plans) > 64:
+            del robot.plans[:-1]
+        if len(robot.latencies) > 64 * PLAN_LOG_EVERY:
+            del robot.latencies[: 63 * PLAN_LOG_EVERY]
         if cmd is None or not (math.isfinite(cmd[0]) and math.isfinite(cmd[1])):
             return StepOutput(0.0, st.delta, "brake", path, plan_time)
         return StepOutput(float(cmd[0]), float(cmd[1]), "drive", path, plan_time)
