@@ -19,6 +19,43 @@ from numba import njit
 from navkit.geometry import FloatArray
 
 
+@njit(cache=True, inline="always")
+def _slab_hit(
+    out: FloatArray,
+    b: int,
+    vx: float,
+    vy: float,
+    px: float,
+    py: float,
+    hx: float,
+    hy: float,
+) -> None:  # pragma: no cover - compiled
+    """Lower ``out[b]`` to the range [m] at which the ray from ``(px, py)`` along ``(vx, vy)``
+    (the box's frame, unit direction) enters the box ``|x| <= hx, |y| <= hy`` (slab method;
+    no hit leaves it). Inlined into both beam loops: a call to a separate compiled function
+    per beam costs about 100 ns."""
+    t0 = -math.inf
+    t1 = math.inf
+    if vx != 0.0:
+        a1 = (-hx - px) / vx
+        a2 = (hx - px) / vx
+        t0 = max(t0, min(a1, a2))
+        t1 = min(t1, max(a1, a2))
+    elif abs(px) > hx:
+        return
+    if vy != 0.0:
+        a1 = (-hy - py) / vy
+        a2 = (hy - py) / vy
+        t0 = max(t0, min(a1, a2))
+        t1 = min(t1, max(a1, a2))
+    elif abs(py) > hy:
+        return
+    if t1 >= t0 and t1 >= 0.0:
+        t = max(t0, 0.0)
+        if t < out[b]:
+            out[b] = t
+
+
 @njit(cache=True)
 def _scan_rect(
     out: FloatArray,
@@ -49,26 +86,7 @@ def _scan_rect(
     for b in range(nb):
         vx = c * ux[b] + s * uy[b]
         vy = -s * ux[b] + c * uy[b]
-        t0 = -math.inf
-        t1 = math.inf
-        if vx != 0.0:
-            a1 = (-hx - px) / vx
-            a2 = (hx - px) / vx
-            t0 = max(t0, min(a1, a2))
-            t1 = min(t1, max(a1, a2))
-        elif abs(px) > hx:
-            continue
-        if vy != 0.0:
-            a1 = (-hy - py) / vy
-            a2 = (hy - py) / vy
-            t0 = max(t0, min(a1, a2))
-            t1 = min(t1, max(a1, a2))
-        elif abs(py) > hy:
-            continue
-        if t1 >= t0 and t1 >= 0.0:
-            t = max(t0, 0.0)
-            if t < out[b]:
-                out[b] = t
+        _slab_hit(out, b, vx, vy, px, py, hx, hy)
     return False
 
 
@@ -654,26 +672,7 @@ def _scan_aabb(
     for b in range(out.shape[0]):
         vx = ux[b]
         vy = uy[b]
-        t0 = -math.inf
-        t1 = math.inf
-        if vx != 0.0:
-            a1 = (-hx - px) / vx
-            a2 = (hx - px) / vx
-            t0 = max(t0, min(a1, a2))
-            t1 = min(t1, max(a1, a2))
-        elif abs(px) > hx:
-            continue
-        if vy != 0.0:
-            a1 = (-hy - py) / vy
-            a2 = (hy - py) / vy
-            t0 = max(t0, min(a1, a2))
-            t1 = min(t1, max(a1, a2))
-        elif abs(py) > hy:
-            continue
-        if t1 >= t0 and t1 >= 0.0:
-            t = max(t0, 0.0)
-            if t < out[b]:
-                out[b] = t
+        _slab_hit(out, b, vx, vy, px, py, hx, hy)
     return False
 
 
