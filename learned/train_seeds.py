@@ -94,19 +94,9 @@ def own_config(
     """The resolved config of the run that writes ``<seed folder>/final`` (the config's own
     run, with ``--seed`` and ``--steps`` applied as :func:`navkit.learned.trainer.train`
     applies them); a bad config or ``--steps`` on a chain is a :class:`ConfigError`."""
-    from navkit.learned.trainer import load_plan
+    from navkit.learned.trainer import resolved_plan
 
-    links = load_plan(config, algo)
-    if steps is not None and len(links) > 1 and init_from is None:
-        raise ConfigError(
-            f"--steps: config {config!r} is a chain of {len(links)} runs, each with its own "
-            "budget; --steps sets the budget of a single run"
-        )
-    cfg = links[-1].config
-    run = dataclasses.replace(
-        cfg.run, seed=seed, total_env_steps=cfg.run.total_env_steps if steps is None else steps
-    )
-    return dataclasses.replace(cfg, run=run)
+    return resolved_plan(algo, config, seed, steps, init_from)[-1].config
 
 
 def cores_needed(algo: str, config: str | None) -> int:

@@ -1156,6 +1156,40 @@ def _make_callback(trainer: Trainer, progress: bool) -> Any:
 # -- the command -------------------------------------------------------------------------------
 
 
+def resolved_plan(
+    algo: str,
+    config: str | Path | None,
+    seed: int | None,
+    steps: int | None,
+    init_from: str | Path | None,
+) -> list[Any]:
+    """The runs :func:`train` makes (:func:`load_plan`), with ``seed`` and ``steps``
+    overriding ``run.seed`` and ``run.total_env_steps`` of every run; ``steps`` on a chain
+    without ``init_from`` is a :class:`ConfigError` (each run of a chain has its own budget)."""
+    links = load_plan(config, algo)
+    if seed is None and steps is None:
+        return links
+    if steps is not None and len(links) > 1 and init_from is None:
+        raise ConfigError(
+            f"--steps: config {config!r} is a chain of {len(links)} runs, each with its "
+            "own budget; --steps sets the budget of a single run"
+        )
+    return [
+        dataclasses.replace(
+            lk,
+            config=dataclasses.replace(
+                lk.config,
+                run=dataclasses.replace(
+                    lk.config.run,
+                    seed=lk.config.run.seed if seed is None else seed,
+                    total_env_steps=lk.config.run.total_env_steps if steps is None else steps,
+                ),
+            ),
+        )
+        for lk in links
+    ]
+
+
 def train(
     algo: str,
     config: str | Path | None = None,
@@ -1172,27 +1206,7 @@ def train(
     then its own; returns the final model folder (``<out>/final``). ``seed`` and ``steps``
     override ``run.seed`` and ``run.total_env_steps`` of every run of the chain (``steps``:
     only for a config without a chain)."""
-    links = load_plan(config, algo)
-    if seed is not None or steps is not None:
-        if steps is not None and len(links) > 1 and init_from is None:
-            raise ConfigError(
-                f"--steps: config {config!r} is a chain of {len(links)} runs, each with its "
-                "own budget; --steps sets the budget of a single run"
-            )
-        links = [
-            dataclasses.replace(
-                lk,
-                config=dataclasses.replace(
-                    lk.config,
-                    run=dataclasses.replace(
-                        lk.config.run,
-                        seed=lk.config.run.seed if seed is None else seed,
-                        total_env_steps=(lk.config.run.total_env_steps if steps is None else steps),
-                    ),
-                ),
-            )
-            for lk in links
-        ]
+    links = resolved_plan(algo, config, seed, steps, init_from)
     out = Path(out_dir or f"runs/{algo}")
     source: Path | None = None
     carry: str | None = None
