@@ -26,8 +26,12 @@ offset), the most the clearance can dip below the margin between checks.
 
 Information. The planner uses what the robot senses: the static obstacles of each
 observation (within sensor range) are accumulated in a map (:class:`ObstacleMemory`); the
-agents are those in the current observation, at their current positions. With
-``oracle=true`` the observation carries the whole map from the start.
+agents are those in the current observation, at their current positions; with
+``agent_horizon`` > 0 each agent also blocks its constant-velocity track over that many
+seconds (discs along ``p + v t``, ``0 <= t <= agent_horizon``, at most one radius apart), a
+swept region rather than a time-indexed one: the planner is geometric, so it keeps out of
+where an agent will be at any time within the horizon. With ``oracle=true`` the observation
+carries the whole map from the start.
 
 Replanning. The host asks for a new path when the current one is finished, every
 ``replan_period`` [s] (default 2 s; 0 turns the period off), and when :meth:`wants_replan`
@@ -121,6 +125,9 @@ class OmplConfig:
     """Spacing [m] of the output poses."""
     use_agents: bool = True
     """Add the observed agents to the validity checker when planning."""
+    agent_horizon: float = 0.0
+    """[s] Block each agent's constant-velocity track over this horizon, not only its
+    current disc (0: current positions only; module docstring, Information)."""
     oracle: bool = False
     """See the whole map (static obstacles and agents) instead of the sensed part."""
     seed: int = 0
@@ -143,6 +150,11 @@ class OmplConfig:
         require(self.min_replan_interval >= 0, "min_replan_interval", "must be >= 0")
         require(0 < self.keep_ratio <= 1, "keep_ratio", "must be in (0, 1]")
         require(self.path_step > 0, "path_step", "must be positive")
+        require(
+            math.isfinite(self.agent_horizon) and self.agent_horizon >= 0,
+            "agent_horizon",
+            "must be a finite number >= 0",
+        )
 
 
 @dataclass
@@ -382,6 +394,7 @@ class OmplPlanner(Planner):
         ag = obs.agents
         if not self.config.use_agents or len(ag.positions) == 0:
             return False
+        positions, radii = self._agent_discs(obs)
         # Skip the part within relax_radius of the robot (the start exemption of planning).
         far = s[: len(ahead)] > self.config.relax_radius
         ahead = ahead[far]
@@ -392,11 +405,28 @@ class OmplPlanner(Planner):
             [np.column_stack((ahead[:, 0] + o * c, ahead[:, 1] + o * sn)) for o in self.offsets]
         )
         d = np.hypot(
-            centres[:, None, 0] - ag.positions[None, :, 0],
-            centres[:, None, 1] - ag.positions[None, :, 1],
+            centres[:, None, 0] - positions[None, :, 0],
+            centres[:, None, 1] - positions[None, :, 1],
         )
-        need = ag.radii[None, :] + self.disc_r + self.config.agent_margin
+        need = radii[None, :] + self.disc_r + self.config.agent_margin
         return bool((d < need).any())
+
+    def _agent_discs(self, obs: Observation) -> tuple[FloatArray, FloatArray]:
+        """The observed agents as discs (centres ``(M, 2)`` [m], radii ``(M,)`` [m]): their
+        current discs, and with ``agent_horizon`` their constant-velocity tracks sampled at
+        most one radius (and 0.25 s) apart."""
+        ag = obs.agents
+        horizon = self.config.agent_horizon
+        if horizon <= 0 or len(ag.positions) == 0:
+            return ag.positions, ag.radii
+        pos, rad = [ag.positions], [ag.radii]
+        reach = np.hypot(ag.velocities[:, 0], ag.velocities[:, 1]) * horizon
+        spacing = np.maximum(ag.radii, 1e-3)
+        n = int(max(np.max(np.ceil(reach / spacing)), math.ceil(horizon / 0.25)))
+        for t in np.linspace(0.0, horizon, n + 1)[1:]:
+            pos.append(ag.positions + ag.velocities * t)
+            rad.append(ag.radii)
+        return np.concatenate(pos), np.concatenate(rad)
 
     # -- interface -----------------------------------------------------------------------
     def wants_replan(self, obs: Observation) -> bool:
@@ -415,7 +445,7 @@ class OmplPlanner(Planner):
         grid = self._update_grid(obs)
         ag = obs.agents
         if cfg.use_agents and len(ag.positions):
-            grid.set_agents(ag.positions, ag.radii, cfg.agent_margin - cfg.margin)
+            grid.set_agents(*self._agent_discs(obs), cfg.agent_margin - cfg.margin)
         else:
             grid.set_agents(np.zeros((0, 2)), np.zeros(0))
         st = obs.state

@@ -203,6 +203,50 @@ def test_replans_when_an_agent_blocks_the_path() -> None:
     assert d.min() > 0.25 + footprint_discs(sc.robot)[1]
 
 
+def test_agent_horizon_blocks_the_agents_track() -> None:
+    """An agent 1 m beside the path walking onto it: invisible at its current disc, a replan
+    with ``agent_horizon`` (its track over 3 s crosses the path), and the new path keeps the
+    agent margin from every point of the track."""
+    sc = make_scenario("empty", 0)
+    sim = Simulation(sc, seed=0)
+    plans = {}
+    for h in (0.0, 3.0):
+        p = OmplPlanner(agent_horizon=h)
+        p.reset(PlannerContext(sc, sc.robot, 0, 0))
+        plans[h] = p
+        res = p.plan(sim.observe(0))
+        assert res.status is PlanStatus.OK and isinstance(res.plan, PathPlan)
+    from navkit.paths import TrackedPath
+
+    poses = res.plan.poses
+    mid = poses[len(poses) // 3]
+    normal = np.array([-math.sin(mid[2]), math.cos(mid[2])])
+    start = mid[:2] + 1.0 * normal
+    vel = -0.5 * normal
+    obs = sim.observe(0, path=TrackedPath(res.plan))
+    obs.agents = AgentObservation(start[None], vel[None], np.array([0.2]), ("p",))
+    centres, radii = plans[3.0]._agent_discs(obs)
+    along = (centres - start) @ -normal
+    assert along.min() == pytest.approx(0.0) and along.max() == pytest.approx(1.5)
+    assert np.diff(np.sort(along)).max() <= 0.2 + 1e-9
+    assert np.allclose(radii, 0.2)
+    assert not plans[0.0].wants_replan(obs)
+    assert plans[3.0].wants_replan(obs)
+    res2 = plans[3.0].plan(obs)
+    assert res2.status is PlanStatus.OK and isinstance(res2.plan, PathPlan)
+    offs, r = footprint_discs(sc.robot, 3)
+    pts = res2.plan.poses
+    for o in offs:
+        c = pts[:, :2] + o * np.column_stack((np.cos(pts[:, 2]), np.sin(pts[:, 2])))
+        d = np.hypot(c[:, None, 0] - centres[None, :, 0], c[:, None, 1] - centres[None, :, 1])
+        near = np.hypot(*(c - pts[0, :2]).T) > 0.3  # the relaxed start
+        assert (d[near] > 0.2 + r + 0.15 - 0.02).all()
+    with pytest.raises(ConfigError, match="agent_horizon"):
+        OmplPlanner(agent_horizon=-1.0)
+    with pytest.raises(ConfigError, match="agent_horizon"):
+        OmplPlanner(agent_horizon=math.inf)
+
+
 def test_reeds_shepp_needs_a_reversing_robot() -> None:
     sc = make_scenario("empty", 0)
     p = OmplPlanner(space="reeds_shepp")
