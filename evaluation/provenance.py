@@ -181,9 +181,16 @@ def dependency_versions() -> dict[str, str | None]:
     return out
 
 
+GENERATED_OUTPUTS = ("reports",)
+"""Folders of the checkout written by navkit's own commands (``make reports``), not code."""
+
+
 def git_state(path: Path | None = None) -> tuple[str | None, bool | None]:
     """(commit, dirty) of the git checkout containing ``path`` (default: this package);
-    ``(None, None)`` outside a checkout or without git."""
+    ``(None, None)`` outside a checkout or without git. Dirty: a tracked file differs from
+    the commit, other than under the checkout's ``reports/`` (:data:`GENERATED_OUTPUTS`):
+    a report build rewrites those files itself, so they must not mark its own later
+    episodes as made by uncommitted code."""
     where = path or Path(__file__).resolve().parent
     try:
         commit = subprocess.run(
@@ -195,7 +202,15 @@ def git_state(path: Path | None = None) -> tuple[str | None, bool | None]:
             check=True,
         ).stdout.strip()
         status = subprocess.run(
-            ["git", "status", "--porcelain", "--untracked-files=no"],
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ":/",
+                *(f":(top,exclude){d}" for d in GENERATED_OUTPUTS),
+            ],
             cwd=where,
             capture_output=True,
             text=True,

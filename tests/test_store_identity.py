@@ -248,3 +248,35 @@ def test_a_map_scene_is_identified_by_its_map_files(tmp_path):
     yaml_file = tmp_path / files[0].name
     yaml_file.write_text(yaml_file.read_text() + "# edited\n")  # same map, other bytes
     assert scene_hash(str(scene)) != before
+
+
+def test_git_state_ignores_the_generated_reports_folder(tmp_path: Path) -> None:
+    """A report build rewrites reports/ itself: an edit there keeps the checkout clean, an
+    edit anywhere else (asked from a subfolder, as the installed package asks) makes it
+    dirty."""
+    import shutil
+    import subprocess
+
+    from navkit.evaluation.provenance import git_state
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", *args], cwd=tmp_path, check=True, capture_output=True)
+
+    (tmp_path / "reports").mkdir()
+    (tmp_path / "pkg").mkdir()
+    (tmp_path / "reports" / "table1.md").write_text("old\n")
+    (tmp_path / "pkg" / "code.py").write_text("x = 1\n")
+    git("init", "-q")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    commit, dirty = git_state(tmp_path / "pkg")
+    assert commit is not None and len(commit) == 40 and dirty is False
+    (tmp_path / "reports" / "table1.md").write_text("new\n")
+    assert git_state(tmp_path / "pkg") == (commit, False)
+    (tmp_path / "code_at_top.py").write_text("y = 2\n")  # untracked: not counted
+    assert git_state(tmp_path / "pkg") == (commit, False)
+    (tmp_path / "pkg" / "code.py").write_text("x = 2\n")
+    assert git_state(tmp_path / "reports") == (commit, True)
