@@ -394,12 +394,12 @@ class OmplPlanner(Planner):
         ag = obs.agents
         if not self.config.use_agents or len(ag.positions) == 0:
             return False
-        positions, radii = self._agent_discs(obs)
         # Skip the part within relax_radius of the robot (the start exemption of planning).
         far = s[: len(ahead)] > self.config.relax_radius
         ahead = ahead[far]
         if len(ahead) == 0:
             return False
+        positions, radii = self._agent_discs(obs)
         c, sn = np.cos(ahead[:, 2]), np.sin(ahead[:, 2])
         centres = np.concatenate(
             [np.column_stack((ahead[:, 0] + o * c, ahead[:, 1] + o * sn)) for o in self.offsets]
@@ -419,14 +419,12 @@ class OmplPlanner(Planner):
         horizon = self.config.agent_horizon
         if horizon <= 0 or len(ag.positions) == 0:
             return ag.positions, ag.radii
-        pos, rad = [ag.positions], [ag.radii]
         reach = np.hypot(ag.velocities[:, 0], ag.velocities[:, 1]) * horizon
         spacing = np.maximum(ag.radii, 1e-3)
         n = int(max(np.max(np.ceil(reach / spacing)), math.ceil(horizon / 0.25)))
-        for t in np.linspace(0.0, horizon, n + 1)[1:]:
-            pos.append(ag.positions + ag.velocities * t)
-            rad.append(ag.radii)
-        return np.concatenate(pos), np.concatenate(rad)
+        t = np.linspace(0.0, horizon, n + 1)[:, None, None]
+        track = ag.positions[None] + ag.velocities[None] * t  # (n + 1, M, 2), t = 0 first
+        return track.reshape(-1, 2), np.tile(ag.radii, n + 1)
 
     # -- interface -----------------------------------------------------------------------
     def wants_replan(self, obs: Observation) -> bool:
