@@ -426,8 +426,14 @@ def run_harness(
 
 
 def _new_pool(n: int, method: str, runner: EpisodeRunner) -> ProcessPoolExecutor:
+    return worker_pool(n, method, getattr(runner, "preload", ()))
+
+
+def worker_pool(n: int, method: str, preload: Sequence[str] = ()) -> ProcessPoolExecutor:
+    """``n`` worker processes started by ``method`` (``forkserver`` or ``spawn``), one thread
+    each (:func:`_init_worker`); with ``forkserver`` the fork server first imports the
+    modules ``preload`` names."""
     ctx = multiprocessing.get_context(method)
-    preload = getattr(runner, "preload", ())
     if method == "forkserver" and preload:
         # Takes effect when this process first starts its fork server (later calls are
         # no-ops); the server imports these once and every worker is forked from it.

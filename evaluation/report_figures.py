@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -135,29 +136,89 @@ def _safe(name: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name)
 
 
+@dataclass(frozen=True)
+class ReplayFigure:
+    """One figure of the report: an episode replayed deterministically and drawn to ``path``.
+    ``title`` is the figure's title; with ``with_outcomes`` the replayed robots' outcomes are
+    appended to it."""
+
+    spec: str
+    follower: str
+    scenario: str
+    seed: int
+    stop_on_collision: bool
+    path: Path
+    title: str
+    with_outcomes: bool = False
+
+
+def _draw(job: ReplayFigure) -> list[str]:
+    """Replay ``job``'s episode, draw it, return the robots' outcomes (module-level, so a
+    worker process can run it)."""
+    from navkit.render import plot_episodes
+
+    sc, eps = _replay(job.spec, job.follower, job.scenario, job.seed, job.stop_on_collision)
+    outcomes = [e.outcome.value for e in eps]
+    title = job.title + (", ".join(sorted(set(outcomes))) if job.with_outcomes else "")
+    job.path.parent.mkdir(parents=True, exist_ok=True)
+    plot_episodes(sc, eps, job.path, title=title)
+    return outcomes
+
+
+def draw_figures(jobs: Sequence[ReplayFigure], workers: int = 0) -> list[list[str]]:
+    """Replay and draw every job, in ``workers`` processes (0 or 1: in this process); returns
+    each job's replayed outcomes in the jobs' order. A replay is deterministic and a figure
+    depends only on its job, so the images are the same for any number of workers. The pool
+    is the harness's (``forkserver`` or ``spawn``, one thread per worker); an exception in a
+    job propagates, as it does in this process."""
+    if workers <= 1 or len(jobs) <= 1:
+        return [_draw(j) for j in jobs]
+    from navkit.evaluation.harness import default_start_method, worker_pool
+
+    pool = worker_pool(min(workers, len(jobs)), default_start_method(), _PRELOAD)
+    try:
+        return list(pool.map(_draw, jobs))
+    finally:
+        pool.shutdown()
+
+
+_PRELOAD = ("navkit.sim", "navkit.render", "navkit.registry")
+"""Modules the fork server imports once for every figure worker."""
+
+
 def trajectory_figures(
     table: TableSpec,
     av: Availability,
     episodes_seeds: list[tuple[str, int]],
     out_dir: Path,
     stop_on_collision: bool = True,
+    workers: int = 0,
 ) -> list[tuple[str, int, str, str]]:
     """One PNG per (scenario, seed, method): every method on the same seeds (a map scene
-    with its occupancy grid and, when routed, the global route; :mod:`navkit.render`)."""
-    from navkit.render import plot_episodes
-
+    with its occupancy grid and, when routed, the global route; :mod:`navkit.render`),
+    drawn in ``workers`` processes (:func:`draw_figures`)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    made = []
+    made, jobs = [], []
     for s, seed in episodes_seeds:
         for label, spec in table.methods.items():
             run = av.runs.get(spec)
             if run is None:
                 continue
-            sc, eps = _replay(spec, run.follower, s, seed, stop_on_collision)
             path = out_dir / f"{_safe(s)}_{seed}_{_safe(label)}.png"
-            outs = ", ".join(sorted({e.outcome.value for e in eps}))
-            plot_episodes(sc, eps, path, title=f"{s} seed {seed} - {label} - {outs}")
+            jobs.append(
+                ReplayFigure(
+                    spec,
+                    run.follower,
+                    s,
+                    seed,
+                    stop_on_collision,
+                    path,
+                    f"{s} seed {seed} - {label} - ",
+                    with_outcomes=True,
+                )
+            )
             made.append((s, seed, label, path.name))
+    draw_figures(jobs, workers)
     return made
 
 
@@ -167,13 +228,12 @@ def failure_gallery(
     gallery_max: int,
     out_dir: Path,
     stop_on_collision: dict[str, bool],
+    workers: int = 0,
 ) -> tuple[list[dict[str, Any]], int]:
-    """Replay failed episodes to PNG under ``out_dir/<cause>/``; returns the failure list
-    (with whether each replay reproduced the stored outcome) and the replay mismatches.
-    Images an earlier build left there that this one did not draw are removed, so the gallery
-    shows exactly the listed failures."""
-    from navkit.render import plot_episodes
-
+    """Replay failed episodes to PNG under ``out_dir/<cause>/`` (in ``workers`` processes,
+    :func:`draw_figures`); returns the failure list (with whether each replay reproduced the
+    stored outcome) and the replay mismatches. Images an earlier build left there that this
+    one did not draw are removed, so the gallery shows exactly the listed failures."""
     failures: dict[tuple[str, int, int, str], list[dict[str, Any]]] = {}
     for r in rows:
         if not r["success"]:
@@ -182,12 +242,13 @@ def failure_gallery(
             )
     listed: list[dict[str, Any]] = []
     shown: dict[tuple[str, str, str], int] = {}
-    mismatches = 0
-    drawn: set[Path] = set()
+    jobs: list[ReplayFigure] = []
+    job_items: list[tuple[dict[int, str], list[dict[str, Any]]]] = []
     for (planner, seed, ep, scen), rs in sorted(failures.items()):
+        items = []
         for r in rs:
             cause = CAUSES.get(r["outcome"], r["outcome"])
-            listed.append(
+            items.append(
                 {
                     "cause": cause,
                     "outcome": r["outcome"],
@@ -202,35 +263,37 @@ def failure_gallery(
                     "replay_matches": "",
                 }
             )
+        listed += items
         cause = CAUSES.get(rs[0]["outcome"], rs[0]["outcome"])
         k = (cause, planner, scen)
         if shown.get(k, 0) >= gallery_max or rs[0]["outcome"] == ERROR_OUTCOME:
             continue
         shown[k] = shown.get(k, 0) + 1
-        sc, eps = _replay(
-            planner,
-            rs[0]["follower"],
-            scen,
-            seed,
-            stop_on_collision.get(planner + "|" + scen, True),
-        )
         stored = {r["robot"]: r["outcome"] for r in rs}
-        ok = all(eps[i].outcome.value == o for i, o in stored.items() if i < len(eps))
-        mismatches += not ok
-        d = out_dir / _safe(cause.replace(" ", "_"))
-        d.mkdir(parents=True, exist_ok=True)
-        path = d / f"{_safe(labels.get(planner, planner))}_{_safe(scen)}_{seed}.png"
-        plot_episodes(
-            sc,
-            eps,
-            path,
-            title=f"{labels.get(planner, planner)} {scen} seed "
-            f"{seed}: {', '.join(sorted(set(stored.values())))}",
+        label = labels.get(planner, planner)
+        path = out_dir / _safe(cause.replace(" ", "_")) / f"{_safe(label)}_{_safe(scen)}_{seed}.png"
+        jobs.append(
+            ReplayFigure(
+                planner,
+                rs[0]["follower"],
+                scen,
+                seed,
+                stop_on_collision.get(planner + "|" + scen, True),
+                path,
+                f"{label} {scen} seed {seed}: {', '.join(sorted(set(stored.values())))}",
+            )
         )
-        drawn.add(path)
-        for item in listed[-len(rs) :]:
-            item["image"] = str(path.relative_to(out_dir.parent))
+        job_items.append((stored, items))
+    mismatches = 0
+    for job, outcomes, (stored, items) in zip(
+        jobs, draw_figures(jobs, workers), job_items, strict=True
+    ):
+        ok = all(outcomes[i] == o for i, o in stored.items() if i < len(outcomes))
+        mismatches += not ok
+        for item in items:
+            item["image"] = str(job.path.relative_to(out_dir.parent))
             item["replay_matches"] = ok
+    drawn = {j.path for j in jobs}
     for stale in sorted(out_dir.glob("*/*.png")):
         if stale not in drawn:
             stale.unlink()

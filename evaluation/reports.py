@@ -276,7 +276,11 @@ def build_reports(
                 cfg.seed,
             )
             made = trajectory_figures(
-                t1, av, [(e.scenario, e.seed) for e in m1], out / "trajectories"
+                t1,
+                av,
+                [(e.scenario, e.seed) for e in m1],
+                out / "trajectories",
+                workers=n_workers,
             )
             traj_md = _trajectory_md(made)
             fail_rows: list[dict[str, Any]] = []
@@ -293,7 +297,7 @@ def build_reports(
                     seen.add(k)
                     uniq.append(r)
             listed, mismatches = failure_gallery(
-                uniq, labels, cfg.gallery_max, out / "failures", stop
+                uniq, labels, cfg.gallery_max, out / "failures", stop, workers=n_workers
             )
             _write_csv(out / "failures.csv", listed)
             gallery_md = _gallery_md(listed, cfg.gallery_max, mismatches)

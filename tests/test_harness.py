@@ -542,6 +542,41 @@ def test_failure_gallery_removes_images_an_earlier_build_left(tmp_path: Path) ->
     assert not old.exists() and not old.parent.exists() and keep.exists()
 
 
+def test_failure_gallery_draws_the_same_images_on_two_workers(tmp_path: Path) -> None:
+    """The gallery's replays run in worker processes: the failure list, the replay check and
+    every image's bytes are those of the same gallery drawn in this process."""
+    from navkit.evaluation import reports as rp
+
+    rows = [
+        {
+            "planner": planner,
+            "follower": "pure_pursuit",
+            "scenario": "static16",
+            "seed": seed,
+            "episode": seed,
+            "robot": 0,
+            "success": False,
+            "outcome": outcome,
+        }
+        for seed in range(3)
+        for planner, outcome in (
+            ("straight", "collision_static"),
+            ("straight:spacing=0.1", "timeout"),
+        )
+    ]
+    built = {}
+    for workers in (0, 2):
+        out = tmp_path / f"w{workers}" / "failures"
+        listed, mismatches = rp.failure_gallery(rows, {"straight": "Straight"}, 2, out, {}, workers)
+        images = {p.relative_to(out): p.read_bytes() for p in sorted(out.glob("*/*.png"))}
+        built[workers] = (listed, mismatches, images)
+    listed, mismatches, images = built[0]
+    assert built[2] == built[0]
+    assert len(listed) == 6 and len(images) == 4  # at most 2 per cause x planner x scenario
+    assert mismatches == 2  # the straight line collides; the stored "timeout" does not replay
+    assert [x["replay_matches"] for x in listed if x["image"]] == [True, True, False, False]
+
+
 def test_report_skip_lists_the_skipped_planners_and_rejects_unknown_ids() -> None:
     from navkit.evaluation import reports as rp
 
