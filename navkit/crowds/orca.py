@@ -372,6 +372,29 @@ def static_grid(
     return np.array([x0, y0, inv, float(nx), float(ny)]), start, items
 
 
+@njit(cache=True, inline="always")
+def _nb_insert_nearest(
+    buf_d: FloatArray, buf_j: np.ndarray, k: int, cap: int, d: float, j: int
+) -> int:  # pragma: no cover - compiled
+    """Insert ``(d, j)`` into the ``k`` sorted entries of ``buf_d``/``buf_j`` (nearest
+    first, ties: lower index), keeping at most ``cap``; returns the new count (``k`` when
+    the buffers are full and ``d`` comes after their last entry)."""
+    if k == cap:
+        if not (d < buf_d[k - 1] or (d == buf_d[k - 1] and j < buf_j[k - 1])):
+            return k
+        p = k - 1
+    else:
+        p = k
+        k += 1
+    while p > 0 and (d < buf_d[p - 1] or (d == buf_d[p - 1] and j < buf_j[p - 1])):
+        buf_d[p] = buf_d[p - 1]
+        buf_j[p] = buf_j[p - 1]
+        p -= 1
+    buf_d[p] = d
+    buf_j[p] = j
+    return k
+
+
 @njit(cache=True)
 def nearest_neighbors(
     pos: FloatArray, radius: float, k_max: int, nbr: np.ndarray, cnt: np.ndarray
@@ -422,6 +445,8 @@ def nearest_neighbors(
                 cand_d[m] = d2
                 cand_j[m] = j
                 m += (d2 < r_sq) & (j != i)
+        # The insertion of _nb_insert_nearest, written out on nbr's row: the helper on a row
+        # view made a 100-agent step 25 % slower (benchmarks/bench_crowds.py).
         k = 0
         for c in range(m):
             d2 = cand_d[c]
@@ -1162,22 +1187,7 @@ def _nb_orca(
                         d2 = qx * qx + qy * qy
                         if not d2 < rng_sq:
                             continue
-                        # Insert (d2, e) into the sorted buffers (nearest first, ties: lower index).
-                        if k == n_edges:
-                            if not (d2 < buf_d[k - 1] or (d2 == buf_d[k - 1] and e < buf_j[k - 1])):
-                                continue
-                            p = k - 1
-                        else:
-                            p = k
-                            k += 1
-                        while p > 0 and (
-                            d2 < buf_d[p - 1] or (d2 == buf_d[p - 1] and e < buf_j[p - 1])
-                        ):
-                            buf_d[p] = buf_d[p - 1]
-                            buf_j[p] = buf_j[p - 1]
-                            p -= 1
-                        buf_d[p] = d2
-                        buf_j[p] = e
+                        k = _nb_insert_nearest(buf_d, buf_j, k, n_edges, d2, e)
         nl = _nb_edge_lines(lines, 0, edges, buf_j, k, px, py, vx, vy, r, inv_to)
         # Discs within range, nearest surface first.
         k = 0
@@ -1198,22 +1208,7 @@ def _nb_orca(
                         dc = math.sqrt(ddx * ddx + ddy * ddy) - circles[c, 2]
                         if not dc < rng:
                             continue
-                        # Insert (dc, c) into the sorted buffers (nearest first, ties: lower index).
-                        if k == n_disc:
-                            if not (dc < buf_d[k - 1] or (dc == buf_d[k - 1] and c < buf_j[k - 1])):
-                                continue
-                            p = k - 1
-                        else:
-                            p = k
-                            k += 1
-                        while p > 0 and (
-                            dc < buf_d[p - 1] or (dc == buf_d[p - 1] and c < buf_j[p - 1])
-                        ):
-                            buf_d[p] = buf_d[p - 1]
-                            buf_j[p] = buf_j[p - 1]
-                            p -= 1
-                        buf_d[p] = dc
-                        buf_j[p] = c
+                        k = _nb_insert_nearest(buf_d, buf_j, k, n_disc, dc, c)
         for q in range(k):
             c = buf_j[q]
             nl = _nb_disc_line(
