@@ -20,6 +20,33 @@ from navkit.geometry import FloatArray
 
 
 @njit(cache=True, inline="always")
+def _walls_hit(
+    out: FloatArray,
+    ux: FloatArray,
+    uy: FloatArray,
+    ox: float,
+    oy: float,
+    width: float,
+    height: float,
+) -> None:  # pragma: no cover - compiled
+    """Shorten each beam ``out[b]`` [m] (from ``(ox, oy)`` along ``(ux[b], uy[b])``) to its hit
+    on the walls of the box ``[0, width] x [0, height]`` [m] it starts in."""
+    for b in range(out.shape[0]):
+        t = math.inf
+        if ux[b] > 0.0:
+            t = (width - ox) / ux[b]
+        elif ux[b] < 0.0:
+            t = -ox / ux[b]
+        if uy[b] > 0.0:
+            t = min(t, (height - oy) / uy[b])
+        elif uy[b] < 0.0:
+            t = min(t, -oy / uy[b])
+        t = max(t, 0.0)
+        if t < out[b]:
+            out[b] = t
+
+
+@njit(cache=True, inline="always")
 def _slab_hit(
     out: FloatArray,
     b: int,
@@ -188,19 +215,7 @@ def laser_scan_discs(
             out[:] = 0.0
             return out
     if walls:
-        for b in range(nb):
-            t = math.inf
-            if ux[b] > 0.0:
-                t = (width - ox) / ux[b]
-            elif ux[b] < 0.0:
-                t = -ox / ux[b]
-            if uy[b] > 0.0:
-                t = min(t, (height - oy) / uy[b])
-            elif uy[b] < 0.0:
-                t = min(t, -oy / uy[b])
-            t = max(t, 0.0)
-            if t < out[b]:
-                out[b] = t
+        _walls_hit(out, ux, uy, ox, oy, width, height)
     return out
 
 
@@ -738,19 +753,7 @@ def map_laser_scan(
             out[:] = 0.0
             return
     # The map's edge is solid too.
-    for b in range(nb):
-        t = math.inf
-        if ux[b] > 0.0:
-            t = (w - ox) / ux[b]
-        elif ux[b] < 0.0:
-            t = -ox / ux[b]
-        if uy[b] > 0.0:
-            t = min(t, (h - oy) / uy[b])
-        elif uy[b] < 0.0:
-            t = min(t, -oy / uy[b])
-        t = max(t, 0.0)
-        if t < out[b]:
-            out[b] = t
+    _walls_hit(out, ux, uy, ox, oy, w, h)
 
 
 @njit(cache=True)
