@@ -163,7 +163,24 @@ class NoOptions:
     """Options of a planner that has none."""
 
 
-class Planner(ABC):
+class Configurable:
+    """Options in a frozen dataclass :attr:`Config`: ``Cls(config)`` takes a config object,
+    ``Cls(key=value, ...)`` builds one with unknown keys rejected and values coerced to the
+    field types (:func:`navkit.config.from_mapping`), never both."""
+
+    Config: ClassVar[type] = NoOptions
+
+    def __init__(self, config: Any = None, **options: Any) -> None:
+        if config is not None and options:
+            raise TypeError("pass either a config object or keyword options, not both")
+        self.config = (
+            config
+            if config is not None
+            else from_mapping(self.Config, options, where=type(self).__name__)
+        )
+
+
+class Planner(Configurable, ABC):
     """Base class of every planner. Subclasses implement ``_reset`` and ``_plan``."""
 
     kind: ClassVar[Literal["path", "command"]] = "path"
@@ -181,15 +198,6 @@ class Planner(ABC):
     Config: ClassVar[type] = NoOptions
     """Frozen dataclass of the planner's options; ``make_planner("id:key=value")`` fills it
     with unknown keys rejected and values coerced to the field types."""
-
-    def __init__(self, config: Any = None, **options: Any) -> None:
-        if config is not None and options:
-            raise TypeError("pass either a config object or keyword options, not both")
-        self.config = (
-            config
-            if config is not None
-            else from_mapping(self.Config, options, where=type(self).__name__)
-        )
 
     def reset(self, ctx: PlannerContext) -> None:
         """Prepare for a new episode (scenario, robot, seed)."""
@@ -279,7 +287,7 @@ class Planner(ABC):
     @abstractmethod
     def _plan(self, obs: Observation) -> PlanResult: ...
 
-    def close(self) -> None:  # noqa: B027 - optional hook
+    def close(self) -> None:
         """Release resources (solvers, processes)."""
 
 
@@ -336,29 +344,18 @@ class FollowerCommand:
     """A follower failure (e.g. ``"solver_failed"``), counted in the episode; None when fine."""
 
 
-class Follower(ABC):
+class Follower(Configurable, ABC):
     """Executes a :class:`PathPlan`. The host tracks progress along the path (pruning) in a
     :class:`navkit.paths.TrackedPath`, so followers only turn (state, path) into a command."""
-
-    Config: ClassVar[type] = NoOptions
-
-    def __init__(self, config: Any = None, **options: Any) -> None:
-        if config is not None and options:
-            raise TypeError("pass either a config object or keyword options, not both")
-        self.config = (
-            config
-            if config is not None
-            else from_mapping(self.Config, options, where=type(self).__name__)
-        )
 
     def reset(self, robot: RobotConfig) -> None:
         self.robot = robot
         self._reset(robot)
 
-    def _reset(self, robot: RobotConfig) -> None:  # noqa: B027 - optional hook
+    def _reset(self, robot: RobotConfig) -> None:
         """Hook: per-episode initialisation."""
 
-    def new_path(self, path: TrackedPath) -> None:  # noqa: B027 - optional hook
+    def new_path(self, path: TrackedPath) -> None:
         """Hook: a new path was handed over (warm starts can be reset here)."""
 
     @abstractmethod
