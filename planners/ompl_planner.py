@@ -125,9 +125,11 @@ class OmplConfig:
     """Spacing [m] of the output poses."""
     use_agents: bool = True
     """Add the observed agents to the validity checker when planning."""
-    agent_horizon: float = 0.0
+    agent_horizon: float = 1.0
     """[s] Block each agent's constant-velocity track over this horizon, not only its
-    current disc (0: current positions only; module docstring, Information)."""
+    current disc (0: current positions only; module docstring, Information). 1 s: among 8
+    robots SUCC 0.217 -> 0.642 against 0 on 100 paired scenes, at longer paths
+    (docs/NOTES.md, OMPL among moving agents)."""
     oracle: bool = False
     """See the whole map (static obstacles and agents) instead of the sensed part."""
     seed: int = 0
