@@ -181,6 +181,11 @@ class TebConfig:
     to the last bit; ``plan()`` takes about 30 % less CPU time (docs/benchmarks.md, TEB)."""
     homotopy: bool = True
     """On (re)initialisation, also try detours left and right of the blocking obstacle."""
+    keep_band: bool = False
+    """On (re)initialisation, keep the last feasible band (shifted to now) when its cold
+    re-solve succeeds, without solving the other candidates: the current homotopy class is
+    kept while it stays feasible (TEB's class hysteresis in its simplest form). Off: every
+    candidate is solved and the cheapest feasible one wins."""
     route: Literal["ompl", "straight"] = "ompl"
     """Global route: an OMPL path around seen static obstacles, or the straight segment."""
     w_time: float = 1.0
@@ -914,10 +919,14 @@ class TebPlanner(Planner):
             info["n_candidates"] = len(cands)
             # Every candidate is solved (no wall-clock cut-off: the result must not depend on
             # the machine's speed), so an initialisation may take several capped solves.
+            kept = cfg.keep_band and self._feasible is not None and self._age < cfg.n_intervals - 1
             for i, guess in enumerate(cands):
                 band, stats, ok = self._solve_from(guess, state, goal, weights, ob, True)
                 if ok and (best is None or band.cost < best[0].cost):
                     best = (band, stats)
+                if ok and kept and i == 0:
+                    info["candidates_skipped"] = len(cands) - 1
+                    break
                 if not ok and (last_band is None or stats["violation"] < last_stats["violation"]):
                     last_band, last_stats = band, stats
                 if not ok and stats["first_collision"] <= 2:

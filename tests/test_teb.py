@@ -192,6 +192,37 @@ def test_failure_falls_back_to_the_previous_band(teb: TebPlanner) -> None:
     assert res2.plan.delta == pytest.approx(band.U[1, 1])
 
 
+def _reinit_after_one_step(planner: TebPlanner):
+    """Plan, step once, then plan again as after a failed warm solve (re-initialisation)."""
+    sc = OBSTACLE_SCENE
+    planner.reset(PlannerContext(sc, sc.robot, 0, 0))
+    sim = Simulation(sc, seed=0)
+    res = planner.plan(sim.observe(0))
+    assert res.status is PlanStatus.OK and isinstance(res.plan, CommandPlan)
+    sim.step([(res.plan.v, res.plan.delta)])
+    planner._need_init = True
+    return planner.plan(sim.observe(0)), planner._band
+
+
+def test_keep_band_keeps_the_last_feasible_band_on_reinitialisation(teb: TebPlanner) -> None:
+    """With ``keep_band`` a re-initialisation whose first candidate (the last feasible band,
+    shifted) solves stops there; without it every candidate (that band, the straight guess,
+    the detours left and right of the disc) is solved and the cheapest wins."""
+    kept = TebPlanner(route="straight", lookahead=5.0, keep_band=True)
+    res_all, band_all = _reinit_after_one_step(teb)
+    res_kept, band_kept = _reinit_after_one_step(kept)
+    for res in (res_all, res_kept):
+        assert res.status is PlanStatus.OK and not res.info["warm"]
+        assert res.info["n_candidates"] == 4
+    assert "candidates_skipped" not in res_all.info
+    assert res_kept.info["candidates_skipped"] == 3
+    assert band_all is not None and band_kept is not None
+    assert band_all.cost <= band_kept.cost + 1e-9
+    # The band kept goes round the disc on the side the first band chose.
+    side = np.sign(band_kept.X[len(band_kept.X) // 2, 1] - 5.05)
+    assert side == np.sign(band_all.X[len(band_all.X) // 2, 1] - 5.05) != 0
+
+
 def test_path_variant_hands_over_a_timed_band() -> None:
     p = TebPathPlanner(route="straight", lookahead=5.0, n_intervals=20)
     res, _obs = _first_band(p, OBSTACLE_SCENE)
