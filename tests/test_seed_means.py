@@ -25,6 +25,10 @@ def _touch(root: Path, name: str) -> None:
 def store(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """A model store with pathrl/default and its seeds 1, 2 and 4 (not 3), and
     pathrl/max-speed-0.2 with seed 1, in place of the shipped models."""
+    # The PathRL planner resolves its DEFAULT_CHECKPOINT once, at import: imported first
+    # under the patched root below (seed_specs can import it), that constant would name this
+    # test's folder for the rest of the worker's tests.
+    import navkit.learned.pathrl_planner  # noqa: F401
     from navkit.learned import model_store
 
     for name in (
