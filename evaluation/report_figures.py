@@ -165,6 +165,10 @@ def _draw(job: ReplayFigure) -> list[str]:
     return outcomes
 
 
+_PRELOAD = ("navkit.sim", "navkit.render", "navkit.registry")
+"""Modules the fork server imports once for every figure worker."""
+
+
 def draw_figures(jobs: Sequence[ReplayFigure], workers: int = 0) -> list[list[str]]:
     """Replay and draw every job, in ``workers`` processes (0 or 1: in this process); returns
     each job's replayed outcomes in the jobs' order. A replay is deterministic and a figure
@@ -180,10 +184,6 @@ def draw_figures(jobs: Sequence[ReplayFigure], workers: int = 0) -> list[list[st
         return list(pool.map(_draw, jobs))
     finally:
         pool.shutdown()
-
-
-_PRELOAD = ("navkit.sim", "navkit.render", "navkit.registry")
-"""Modules the fork server imports once for every figure worker."""
 
 
 def trajectory_figures(

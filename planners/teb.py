@@ -914,12 +914,14 @@ class TebPlanner(Planner):
         else:
             info["warm"] = False
             cands = self._candidates(state, goal, ob)
-            if self._feasible is not None and self._age < cfg.n_intervals - 1:
-                cands.insert(0, self._shifted(self._feasible, state))
+            feasible = self._feasible if self._age < cfg.n_intervals - 1 else None
+            if feasible is not None:
+                cands.insert(0, self._shifted(feasible, state))
             info["n_candidates"] = len(cands)
             # Every candidate is solved (no wall-clock cut-off: the result must not depend on
-            # the machine's speed), so an initialisation may take several capped solves.
-            kept = cfg.keep_band and self._feasible is not None and self._age < cfg.n_intervals - 1
+            # the machine's speed), so an initialisation may take several capped solves;
+            # with keep_band the last feasible band (the first candidate) ends it if it solves.
+            kept = cfg.keep_band and feasible is not None
             for i, guess in enumerate(cands):
                 band, stats, ok = self._solve_from(guess, state, goal, weights, ob, True)
                 if ok and (best is None or band.cost < best[0].cost):
